@@ -1,0 +1,44 @@
+"""Where the shipped layouts and study configs live, installed or in a checkout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parent
+
+
+def _data_dir(name: str) -> Path:
+    # A wheel carries the top-level folder inside the package (hatch
+    # force-include); an editable install or a checkout has it beside `core/`.
+    inside = _PKG / name
+    if inside.is_dir():
+        return inside
+    return _PKG.parent / name
+
+
+def layouts_dir() -> Path:
+    """Folder of the shipped YAML layouts."""
+    return _data_dir("layouts")
+
+
+def studies_dir() -> Path:
+    """Folder of the shipped study configs."""
+    return _data_dir("studies")
+
+
+def default_layout_path() -> Path:
+    """The paper's 5 x 12 maze."""
+    return layouts_dir() / "default.yaml"
+
+
+def resolve_layout(name_or_path: str | Path | None) -> Path:
+    """A path as given, or the name of a shipped layout (file stem or `name:`)."""
+    if name_or_path is None:
+        return default_layout_path()
+    p = Path(name_or_path)
+    if p.exists() or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+        return p
+    for cand in sorted(layouts_dir().glob("*.yaml")):
+        if cand.stem == str(name_or_path):
+            return cand
+    return p

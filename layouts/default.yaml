@@ -1,0 +1,9 @@
+name: paper-5x12
+description: The paper's 5 x 12 maze (six obstacles); goal and trap drawn per environment.
+start_heading: N
+map: |
+  ............
+  ..#....#....
+  ..#......#..
+  .....#...#..
+  S...........

@@ -1,0 +1,14 @@
+"""`handover analyze` (placeholder until its issue lands)."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("analyze", help="(not yet available)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from core.errors import InputError
+
+    raise InputError("analyze", "this command is not available yet")

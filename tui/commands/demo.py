@@ -1,0 +1,14 @@
+"""`handover demo` (placeholder until its issue lands)."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="(not yet available)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from core.errors import InputError
+
+    raise InputError("demo", "this command is not available yet")
