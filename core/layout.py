@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ KNOWN_KEYS = ("name", "description", "start_heading", "map")
 REQUIRED_KEYS = ("name", "start_heading", "map")
 MIN_SIZE, MAX_SIZE = 2, 256
 MAX_FILE_BYTES = 1 << 20
+MAX_NAME = 64
 
 Cell = tuple[int, int]
 
@@ -49,8 +50,9 @@ class Layout:
     """Fixed goal cell, or None to draw one per environment."""
     trap: Cell | None
     """Fixed trap cell, or None to draw one per environment."""
-    source: str = "<memory>"
-    """Where the layout came from (for messages)."""
+    source: str = field(default="<memory>", compare=False)
+    """Where the layout came from (for messages); not part of equality, so the
+    same maze read from two paths is the same layout."""
 
     def is_free(self, r: int, c: int) -> bool:
         """True for every non-obstacle cell inside the grid."""
@@ -76,6 +78,27 @@ class Layout:
         }
 
 
+def _neighbours(layout: Layout, cell: Cell):
+    r, c = cell
+    for dr, dc in zip(DROW, DCOL):
+        nxt = (r + dr, c + dc)
+        if layout.is_free(*nxt):
+            yield nxt
+
+
+def _bfs(layout: Layout, src: Cell, blocked: Cell | None = None) -> dict[Cell, Cell | None]:
+    """Cells reachable from src avoiding `blocked`, each with its BFS parent."""
+    parent: dict[Cell, Cell | None] = {src: None}
+    queue = deque([src])
+    while queue:
+        cur = queue.popleft()
+        for nxt in _neighbours(layout, cur):
+            if nxt not in parent and nxt != blocked:
+                parent[nxt] = cur
+                queue.append(nxt)
+    return parent
+
+
 def reachable(layout: Layout, src: Cell, dst: Cell, blocked: Cell | None = None) -> bool:
     """Can the robot drive from src to dst without entering `blocked`?
 
@@ -84,13 +107,14 @@ def reachable(layout: Layout, src: Cell, dst: Cell, blocked: Cell | None = None)
     """
     if src == dst:
         return True
+    if dst == blocked or not layout.is_free(*dst):
+        return False
     seen = {src}
     queue = deque([src])
     while queue:
-        r, c = queue.popleft()
-        for dr, dc in zip(DROW, DCOL):
-            nxt = (r + dr, c + dc)
-            if nxt in seen or not layout.is_free(*nxt) or nxt == blocked:
+        cur = queue.popleft()
+        for nxt in _neighbours(layout, cur):
+            if nxt in seen or nxt == blocked:
                 continue
             if nxt == dst:
                 return True
@@ -99,63 +123,182 @@ def reachable(layout: Layout, src: Cell, dst: Cell, blocked: Cell | None = None)
     return False
 
 
-def _key_lines(text: str) -> dict[str, tuple[int, Any]]:
-    """Line (1-based) of each top-level key's value node, and the node."""
+# --- reading ---------------------------------------------------------------------------
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, (str, int, float, bool)):
+        return f"a single value ({type(value).__name__})"
+    return type(value).__name__
+
+
+def _load_yaml(text: str, src: str) -> tuple[Any, Any]:
+    """(root node, constructed data) of a single YAML document, or InputError."""
+    loader = yaml.SafeLoader(text)
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return {}
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, max(exc.position, 0)) + 1
+        raise InputError(src, f"not a text file (control character {ord(exc.character):#06x})", line) from None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        problem = exc.problem or exc.context or "syntax error"
+        if "'\\t'" in problem:
+            problem += "; YAML does not allow tabs for indentation"
+        raise InputError(src, f"not valid YAML ({problem})", None if mark is None else mark.line + 1) from None
+    except yaml.YAMLError as exc:
+        raise InputError(src, f"not valid YAML ({exc})") from None
+    except RecursionError:
+        raise InputError(src, "not valid YAML (nested too deeply)") from None
+    finally:
+        loader.dispose()
+    return node, data
+
+
+def _key_nodes(root: Any, src: str) -> dict[str, tuple[int, Any]]:
+    """Line (1-based) of each top-level key and its value node; duplicate keys are an error."""
     out: dict[str, tuple[int, Any]] = {}
     if isinstance(root, yaml.MappingNode):
         for k, v in root.value:
-            if isinstance(k, yaml.ScalarNode):
-                out[str(k.value)] = (k.start_mark.line + 1, v)
+            if not isinstance(k, yaml.ScalarNode):
+                continue
+            line = k.start_mark.line + 1
+            if k.value in out:
+                raise InputError(src, f"duplicate key {k.value!r} (first on line {out[k.value][0]})", line)
+            out[k.value] = (line, v)
     return out
 
 
-def _map_row_line(lines: dict[str, tuple[int, Any]], row: int) -> int | None:
-    """Best-effort file line of a map row."""
-    if "map" not in lines:
-        return None
-    key_line, node = lines["map"]
-    if isinstance(node, yaml.ScalarNode) and node.style in ("|", ">"):
-        return node.start_mark.line + 2 + row
-    return key_line
+def _char_name(ch: str) -> str:
+    names = {" ": "space", "\t": "tab", "\r": "carriage return"}
+    return f"{ch!r} ({names[ch]})" if ch in names else repr(ch)
 
 
-def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
-    """Validate layout YAML text into a Layout, or raise InputError."""
+def _parse_grid(raw_map: str, src: str, row_line) -> tuple[tuple[str, ...], int]:
+    """The map rows, validated for shape and characters, and how many blank lines precede them."""
+    lines = raw_map.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    # Trailing blank lines are the block's own end; leading ones only shift
+    # the line numbers. Trailing spaces and tabs on a row are invisible in an
+    # editor, so they are not part of the row.
+    lines = [ln.rstrip(" \t") for ln in lines]
+    first = 0
+    while first < len(lines) and not lines[first]:
+        first += 1
+    while lines and not lines[-1]:
+        lines.pop()
+    body = lines[first:]
+    if not body:
+        raise InputError(src, "map is empty", row_line(None))
+    if len(body) > MAX_SIZE:
+        raise InputError(src, f"map has {len(body)} rows; at most {MAX_SIZE} are allowed", row_line(None))
+    width = len(body[0])
+    if width > MAX_SIZE:
+        raise InputError(src, f"map row 1 has {width} cells; at most {MAX_SIZE} are allowed", row_line(first))
+    for i, row in enumerate(body):
+        where = row_line(first + i)
+        if not row:
+            raise InputError(src, f"map row {i + 1} is empty (no blank lines inside the map)", where)
+        for j, ch in enumerate(row):
+            if ch not in CELL_CHARS:
+                hint = "; indent every map row the same" if ch in " \t" and not row[:j].strip(" \t") else ""
+                raise InputError(
+                    src,
+                    f"map row {i + 1}, column {j + 1}: unknown cell character {_char_name(ch)}"
+                    f" (use . # S G T{hint})",
+                    where,
+                )
+        if len(row) != width:
+            raise InputError(
+                src, f"map row {i + 1} has {len(row)} cells, row 1 has {width} (rows must have equal length)", where
+            )
+    rows, cols = len(body), width
+    if rows < MIN_SIZE or cols < MIN_SIZE:
+        raise InputError(src, f"map is {rows} x {cols}; rows and columns must be {MIN_SIZE}..{MAX_SIZE}", row_line(None))
+    return tuple(body), first
+
+
+def _rc(cell: Cell) -> str:
+    return f"row {cell[0] + 1} col {cell[1] + 1}"
+
+
+def _check_reachability(layout: Layout, src: str, grid_line) -> None:
+    """Some environment must exist: a goal reachable from the start avoiding the trap.
+
+    grid_line(row) is the file line of a map row (or of the map key).
+    """
+    start, goal, trap = layout.start, layout.goal, layout.trap
+    n_free = len(layout.free_cells)
+    if n_free < 3:
+        raise InputError(src, f"map has {n_free} free cells; a start, a goal and a trap need at least 3", grid_line(None))
+    region = _bfs(layout, start, trap)
+    if goal is None:
+        if len(region) < 2:
+            why = "walled in" if trap is None or len(_bfs(layout, start)) < 2 else "walled in by the trap 'T'"
+            raise InputError(
+                src, f"the start 'S' ({_rc(start)}) is {why}: no cell can be reached from it", grid_line(start[0])
+            )
+        return
+    if goal not in region:
+        if trap is not None and goal in _bfs(layout, start):
+            raise InputError(
+                src, f"the goal 'G' ({_rc(goal)}) can only be reached through the trap 'T'", grid_line(goal[0])
+            )
+        raise InputError(
+            src, f"the goal 'G' ({_rc(goal)}) cannot be reached from the start 'S' ({_rc(start)})", grid_line(goal[0])
+        )
+    if trap is None:
+        # A drawn trap must leave the goal reachable: any cell off one
+        # shortest path will do; otherwise the maze is that path, and small.
+        path, cur = set(), goal
+        while cur is not None:
+            path.add(cur)
+            cur = region[cur]
+        spare = [c for c in layout.free_cells if c not in path]
+        if not spare and not any(
+            reachable(layout, start, goal, t) for t in layout.free_cells if t not in (start, goal)
+        ):
+            raise InputError(
+                src, "every possible trap cell blocks the way to the goal 'G'; add free cells", grid_line(None)
+            )
+
+
+def layout_from_dict(data: Any, source: str | Path = "<memory>", key_nodes: dict | None = None) -> Layout:
+    """Validate a mapping (as in a YAML file, a session log or a policy file) into a Layout."""
     src = str(source)
-    if "\x00" in text:
-        raise InputError(src, "not a text file (binary data)")
-    if not text.strip():
-        raise InputError(src, "empty file: expected a layout mapping with name, start_heading and map")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise InputError(src, f"not valid YAML ({problem})", None if mark is None else mark.line + 1) from None
     if not isinstance(data, dict):
-        raise InputError(src, f"a layout must be a YAML mapping, got {type(data).__name__}")
-    lines = _key_lines(text)
+        raise InputError(src, f"a layout must be a YAML mapping of name, start_heading and map, got {_type_name(data)}")
+    nodes = key_nodes or {}
 
     def line_of(key: str) -> int | None:
-        return lines.get(key, (None, None))[0]
+        return nodes[key][0] if key in nodes else None
 
     for key in data:
         if key not in KNOWN_KEYS:
             raise InputError(src, f"unknown key {key!r} (known: {', '.join(KNOWN_KEYS)})", line_of(str(key)))
     for key in REQUIRED_KEYS:
         if key not in data:
-            raise InputError(src, f"missing required key {key!r}")
+            raise InputError(src, f"missing required key {key!r} (required: {', '.join(REQUIRED_KEYS)})")
 
     name = data["name"]
-    if not isinstance(name, str) or not name.strip() or len(name) > 64 or any(ch.isspace() for ch in name.strip()):
-        raise InputError(src, "name must be a short identifier without spaces", line_of("name"))
-    description = data.get("description") or ""
+    if (
+        not isinstance(name, str)
+        or not name.strip()
+        or len(name.strip()) > MAX_NAME
+        or not name.strip().isprintable()
+        or any(ch.isspace() for ch in name.strip())
+    ):
+        raise InputError(
+            src, f"name must be a short identifier without spaces (at most {MAX_NAME} characters), got {name!r}",
+            line_of("name"),
+        )
+    description = data.get("description")
+    if description is None:
+        description = ""
     if not isinstance(description, str):
-        raise InputError(src, "description must be text", line_of("description"))
+        raise InputError(src, f"description must be text, got {_type_name(description)}", line_of("description"))
 
     heading = data["start_heading"]
     if not isinstance(heading, str) or heading.strip().upper() not in HEADINGS:
@@ -166,45 +309,40 @@ def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
 
     raw_map = data["map"]
     if not isinstance(raw_map, str):
-        raise InputError(src, "map must be a block of text, one line a grid row (use 'map: |')", line_of("map"))
-    grid = tuple(row.strip() for row in raw_map.strip("\n").split("\n"))
-    grid = tuple(row for row in grid)
-    if not grid or not grid[0]:
-        raise InputError(src, "map is empty", line_of("map"))
-    width = len(grid[0])
-    for i, row in enumerate(grid):
-        if not row:
-            raise InputError(src, f"map row {i + 1} is empty", _map_row_line(lines, i))
-        if len(row) != width:
-            raise InputError(
-                src,
-                f"map row {i + 1} has {len(row)} cells, row 1 has {width} (rows must have equal length)",
-                _map_row_line(lines, i),
-            )
-        for j, ch in enumerate(row):
-            if ch not in CELL_CHARS:
-                raise InputError(
-                    src,
-                    f"map row {i + 1}, column {j + 1}: unknown cell character {ch!r} (use . # S G T)",
-                    _map_row_line(lines, i),
-                )
-    rows, cols = len(grid), width
-    if not (MIN_SIZE <= rows <= MAX_SIZE and MIN_SIZE <= cols <= MAX_SIZE):
-        raise InputError(src, f"map is {rows} x {cols}; rows and columns must be {MIN_SIZE}..{MAX_SIZE}", line_of("map"))
+        raise InputError(
+            src, f"map must be a block of text, one line a grid row (use 'map: |'), got {_type_name(raw_map)}",
+            line_of("map"),
+        )
 
-    def find(ch: str) -> list[Cell]:
-        return [(r, c) for r in range(rows) for c in range(cols) if grid[r][c] == ch]
+    def row_line(index: int | None) -> int | None:
+        # A block scalar ('map: |') starts on the line after its indicator, so
+        # map row i sits on a known file line; otherwise point at the key.
+        if "map" not in nodes:
+            return None
+        key_line, node = nodes["map"]
+        if index is not None and isinstance(node, yaml.ScalarNode) and node.style in ("|", ">"):
+            return node.start_mark.line + 2 + index
+        return key_line
 
-    starts, goals, traps = find("S"), find("G"), find("T")
+    grid, first = _parse_grid(raw_map, src, row_line)
+
+    def grid_line(row: int | None) -> int | None:
+        return row_line(None if row is None else first + row)
+
+    rows, cols = len(grid), len(grid[0])
+    found: dict[str, list[Cell]] = {ch: [] for ch in "SGT"}
+    for r, row in enumerate(grid):
+        for c, ch in enumerate(row):
+            if ch in found:
+                found[ch].append((r, c))
+    starts, goals, traps = found["S"], found["G"], found["T"]
     if not starts:
         raise InputError(src, "map has no start cell 'S'", line_of("map"))
-    if len(starts) > 1:
-        where = ", ".join(f"row {r + 1} col {c + 1}" for r, c in starts)
-        raise InputError(src, f"map has {len(starts)} start cells 'S' ({where}); exactly one is allowed", line_of("map"))
-    if len(goals) > 1:
-        raise InputError(src, f"map has {len(goals)} goal cells 'G'; at most one is allowed", line_of("map"))
-    if len(traps) > 1:
-        raise InputError(src, f"map has {len(traps)} trap cells 'T'; at most one is allowed", line_of("map"))
+    for ch, cells, what in (("S", starts, "start"), ("G", goals, "goal"), ("T", traps, "trap")):
+        if len(cells) > 1:
+            where = ", ".join(_rc(c) for c in cells[:4]) + (", ..." if len(cells) > 4 else "")
+            rule = "exactly one is allowed" if ch == "S" else "at most one is allowed"
+            raise InputError(src, f"map has {len(cells)} {what} cells {ch!r} ({where}); {rule}", grid_line(cells[1][0]))
 
     layout = Layout(
         name=name.strip(),
@@ -218,18 +356,24 @@ def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
         trap=traps[0] if traps else None,
         source=src,
     )
-    free = layout.free_cells
-    needed = 2 + (layout.goal is None) + (layout.trap is None)  # start, and room for goal/trap draws
-    if len(free) < max(needed, 3):
-        raise InputError(src, f"map has {len(free)} free cells; a start, a goal and a trap need at least 3", line_of("map"))
-    if layout.goal is not None and not reachable(layout, layout.start, layout.goal, layout.trap):
-        raise InputError(src, "the goal 'G' cannot be reached from the start 'S' without entering the trap", line_of("map"))
-    if layout.goal is None:
-        # Some goal draw must be reachable, or no environment can ever be made.
-        cands = [c for c in free if c != layout.start and c != layout.trap]
-        if not any(reachable(layout, layout.start, g, layout.trap) for g in cands):
-            raise InputError(src, "no free cell is reachable from the start 'S' (the start is walled in)", line_of("map"))
+    _check_reachability(layout, src, grid_line)
     return layout
+
+
+def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
+    """Validate layout YAML text into a Layout, or raise InputError."""
+    src = str(source)
+    if len(text) > MAX_FILE_BYTES:
+        raise InputError(src, f"larger than {MAX_FILE_BYTES // 1024} KiB; not a layout")
+    text = text.removeprefix("\ufeff")
+    if "\x00" in text:
+        raise InputError(src, "not a text file (binary data)", text.count("\n", 0, text.index("\x00")) + 1)
+    if not text.strip():
+        raise InputError(src, "empty file: expected a layout mapping with name, start_heading and map")
+    root, data = _load_yaml(text, src)
+    if data is None:
+        raise InputError(src, "no layout in the file (only comments or an empty document)")
+    return layout_from_dict(data, src, _key_nodes(root, src))
 
 
 def load_layout(path: str | Path) -> Layout:
@@ -238,17 +382,22 @@ def load_layout(path: str | Path) -> Layout:
     try:
         if path.is_dir():
             raise InputError(path, "is a directory, not a layout file")
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise InputError(path, f"file is larger than {MAX_FILE_BYTES // 1024} KiB; not a layout")
-        raw = path.read_bytes()
+        # Bounded read: a FIFO or /dev/zero must not hang or fill memory.
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
+    except IsADirectoryError:
+        raise InputError(path, "is a directory, not a layout file") from None
     except PermissionError:
         raise InputError(path, "permission denied") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise InputError(path, f"file is larger than {MAX_FILE_BYTES // 1024} KiB; not a layout")
     try:
         text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text file (invalid UTF-8)") from None
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise InputError(path, f"not a text file (invalid UTF-8 at byte {exc.start})", line) from None
     return parse_layout(text, path)

@@ -1,5 +1,5 @@
 name: fixed-5x12
-description: The paper's maze with the goal and the trap fixed, as in the study screenshots.
+description: The paper's maze with a fixed goal (top right) and trap (our choice; the paper's figures do not give exact cells).
 start_heading: E
 map: |
   ...........G

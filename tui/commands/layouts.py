@@ -1,14 +1,225 @@
-"""`handover layouts` (placeholder until its issue lands)."""
+"""`handover layouts`: list the shipped maze layouts, check layout files, show a map."""
 
 from __future__ import annotations
 
+import argparse
+
+DESCRIPTION = """\
+List the shipped maze layouts, validate layout files, or print a map.
+
+A layout is a YAML file with the keys name, description (optional),
+start_heading (N NE E SE S SW W NW) and map (a 'map: |' block, one line a
+grid row: '.' free, '#' obstacle, 'S' start, 'G' goal, 'T' trap; goal and
+trap are drawn per environment when absent). A shipped layout is named by
+its file stem, the NAME column of the list (e.g. 'default'); here its
+'name:' (the LAYOUT column) works too.
+"""
+
+EPILOG = """\
+examples:
+  handover layouts                       list the shipped layouts
+  handover layouts check my-maze.yaml    validate files (exit 2 if any is bad)
+  handover layouts show large-10x20      print a map with the start heading
+"""
+
 
 def register(sub) -> None:
-    p = sub.add_parser("layouts", help="(not yet available)")
-    p.set_defaults(run=run)
+    p = sub.add_parser(
+        "layouts",
+        help="list, check and show maze layouts",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.set_defaults(run=run, layouts_action="list")
+    actions = p.add_subparsers(dest="layouts_action", metavar="ACTION")
+    actions.add_parser("list", help="list the shipped layouts (the default)", description="List the shipped layouts.")
+    check = actions.add_parser(
+        "check",
+        help="validate layout files: one line each, exit 2 if any is bad",
+        description="Validate layout files. Prints 'FILE: ok (...)' for each good one and the "
+        "one-line error for each bad one; the exit status is 2 if any is bad.",
+    )
+    check.add_argument("files", nargs="+", metavar="FILE", help="layout file, or the name of a shipped layout")
+    show = actions.add_parser(
+        "show",
+        help="print a layout's map with the start heading",
+        description="Print a layout's map; the start cell shows the start heading as an arrow.",
+    )
+    show.add_argument("layout", metavar="NAME_OR_FILE", help="layout file, or the name of a shipped layout")
+    show.add_argument("--ascii", action="store_true", help="plain ASCII output (start shown as 'S')")
 
 
 def run(args) -> int:
+    action = getattr(args, "layouts_action", None) or "list"
+    if action == "check":
+        return _check(args.files)
+    if action == "show":
+        return _show(args.layout, args.ascii)
+    return _list()
+
+
+def _resolve(name_or_path: str):
+    """A path as given, a shipped layout by file stem, or by its `name:`."""
+    from pathlib import Path
+
+    from core.layout import load_layout
+    from core.resources import layouts_dir, resolve_layout
+
+    path = resolve_layout(name_or_path)
+    if path.exists() or Path(name_or_path).suffix or len(Path(name_or_path).parts) > 1:
+        return path
+    for cand in sorted(layouts_dir().glob("*.yaml")):
+        try:
+            if load_layout(cand).name == name_or_path:
+                return cand
+        except Exception:  # a broken shipped file is reported by `layouts`, not here
+            continue
+    return path
+
+
+def _not_found_hint(name_or_path: str) -> str:
+    from pathlib import Path
+
+    from core.resources import layouts_dir
+
+    if Path(name_or_path).suffix or len(Path(name_or_path).parts) > 1:
+        return "no such file"
+    names = ", ".join(p.stem for p in sorted(layouts_dir().glob("*.yaml")))
+    return f"no such file or shipped layout (shipped: {names})"
+
+
+def _load(name_or_path: str):
+    from core.errors import InputError
+    from core.layout import load_layout
+
+    path = _resolve(name_or_path)
+    if not path.exists() and not path.is_symlink():
+        raise InputError(name_or_path, _not_found_hint(name_or_path))
+    return load_layout(path)
+
+
+def _summary(layout) -> str:
+    from core.layout import HEADINGS
+
+    goal = "goal fixed" if layout.goal is not None else "goal drawn"
+    trap = "trap fixed" if layout.trap is not None else "trap drawn"
+    n_free = len(layout.free_cells)
+    return (
+        f"{layout.name}, {layout.rows} x {layout.cols}, start heading {HEADINGS[layout.start_heading]}, "
+        f"{goal}, {trap}, {n_free} free cells, {layout.rows * layout.cols * 8} states"
+    )
+
+
+def _check(files: list[str]) -> int:
+    import sys
+
     from core.errors import InputError
 
-    raise InputError("layouts", "this command is not available yet")
+    bad = 0
+    for name in files:
+        try:
+            layout = _load(name)
+        except InputError as exc:
+            bad += 1
+            print(f"handover: error: {exc}", file=sys.stderr)
+            continue
+        print(f"{name}: ok ({_summary(layout)})")
+    if len(files) > 1:
+        print(f"{len(files) - bad} of {len(files)} layouts ok", file=sys.stderr if bad else sys.stdout)
+    return 2 if bad else 0
+
+
+def _list() -> int:
+    import sys
+
+    from core.errors import InputError
+    from core.layout import load_layout
+    from core.resources import layouts_dir
+
+    folder = layouts_dir()
+    rows = [("NAME", "LAYOUT", "SIZE", "GOAL", "TRAP", "FILE", "DESCRIPTION")]
+    bad = 0
+    for path in sorted(folder.glob("*.yaml")):
+        try:
+            lay = load_layout(path)
+        except InputError as exc:
+            bad += 1
+            rows.append((path.stem, "-", "-", "-", "-", path.name, f"BROKEN: {exc.message}"))
+            continue
+        rows.append(
+            (
+                path.stem,
+                lay.name,
+                f"{lay.rows}x{lay.cols}",
+                "fixed" if lay.goal is not None else "drawn",
+                "fixed" if lay.trap is not None else "drawn",
+                path.name,
+                lay.description,
+            )
+        )
+    if len(rows) == 1:
+        print(f"handover: error: {folder}: no shipped layouts found", file=sys.stderr)
+        return 2
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    for r in rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(r, widths)) + "  " + r[-1])
+    print(f"\n{len(rows) - 1} layouts in {folder}; pass a NAME (or a file) to --layout, "
+          "'handover layouts show NAME' to see one.")
+    return 2 if bad else 0
+
+
+ARROWS = "↑↗→↘↓↙←↖"
+GLYPHS = {".": "·", "#": "█", "G": "G", "T": "T"}
+
+
+def _can_encode(text: str) -> bool:
+    import sys
+
+    try:
+        text.encode(getattr(sys.stdout, "encoding", None) or "ascii")
+    except (UnicodeEncodeError, LookupError):
+        return False
+    return True
+
+
+def _ruler(cols: int) -> str:
+    """Column numbers at 1 and every fifth column, each ending above its column."""
+    line = [" "] * cols
+    for c in [0] + list(range(4, cols, 5)):
+        label = str(c + 1)
+        lo = c - len(label) + 1
+        if lo >= 0 and all(ch == " " for ch in line[max(lo - 1, 0) : c + 1]):
+            line[lo : c + 1] = label
+    return "".join(line).rstrip()
+
+
+def _show(name_or_path: str, ascii_only: bool) -> int:
+    from core.layout import HEADINGS
+
+    layout = _load(name_or_path)
+    fancy = not ascii_only and _can_encode(ARROWS + "".join(GLYPHS.values()))
+    sr, sc = layout.start
+    print(f"{layout.name} ({layout.source})")
+    if layout.description:
+        print(layout.description)
+    print(_summary(layout))
+    width = len(str(layout.rows))
+    # Column ruler every 5 cells, so a cell named in an error can be found.
+    print(f"{'':>{width + 1}} {_ruler(layout.cols)}")
+    for r, row in enumerate(layout.grid):
+        if fancy:
+            cells = "".join(
+                ARROWS[layout.start_heading] if (r, c) == (sr, sc) else GLYPHS[ch] for c, ch in enumerate(row)
+            )
+        else:
+            cells = row
+        print(f"{r + 1:>{width + 1}} {cells}")
+    start = ARROWS[layout.start_heading] if fancy else "S"
+    free = GLYPHS["."] if fancy else "."
+    wall = GLYPHS["#"] if fancy else "#"
+    print(
+        f"\n{start} start (heading {HEADINGS[layout.start_heading]})   {free} free   {wall} obstacle"
+        "   G goal   T trap"
+    )
+    return 0
