@@ -1,0 +1,210 @@
+"""The statistics of SPEC 7, on top of scipy.stats (imported inside functions).
+
+Every comparison is ``a - b`` with ``a`` the robot-initiated condition and
+``b`` the human-initiated one. ``alternative`` names the hypothesised sign of
+that difference: ``"greater"`` (robot > human) or ``"less"`` (robot < human).
+Tests are one-tailed in that direction. Non-finite results (too few values,
+zero variance) come back as ``nan``; the report writes them as ``null``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+ALTERNATIVES = ("greater", "less")
+
+
+@dataclass(frozen=True)
+class TestResult:
+    """One t-test."""
+
+    t: float
+    """The t statistic of a - b (nan when undefined)."""
+    df: float
+    """Degrees of freedom (n - 1 paired; Welch-Satterthwaite for Welch)."""
+    p: float
+    """One-tailed p-value in the hypothesised direction."""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A paired comparison of two conditions on one measure."""
+
+    n_pairs: int
+    """Participants with both conditions (the paired test's n)."""
+    mean_a: float
+    """Mean of a over every value given for a (not only the paired ones)."""
+    mean_b: float
+    """Mean of b over every value given for b."""
+    paired: TestResult
+    """One-tailed paired t-test on the complete pairs."""
+    welch: TestResult
+    """One-tailed Welch test on every value of a against every value of b."""
+    dz: float
+    """Cohen's d_z of the paired differences a - b: mean / sample SD (ddof=1)."""
+    ci95: tuple[float, float]
+    """Two-sided 95% t confidence interval of the mean paired difference a - b."""
+    n_for_80_power: int | None
+    """Participants needed for 80% power (alpha 0.05, one-tailed) at the observed d_z; None when the effect is not in the hypothesised direction or undefined."""
+
+
+def _check_alternative(alternative: str) -> None:
+    if alternative not in ALTERNATIVES:
+        raise ValueError(f"alternative must be one of {ALTERNATIVES}, not {alternative!r}")
+
+
+def _f(x) -> float:
+    return float(x) if x is not None else math.nan
+
+
+def paired_t(a, b, alternative: str = "greater") -> TestResult:
+    """One-tailed paired t-test of a - b (scipy.stats.ttest_rel)."""
+    from scipy import stats
+
+    _check_alternative(alternative)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape:
+        raise ValueError("paired samples must have the same length")
+    n = a.size
+    if n < 2:
+        return TestResult(math.nan, math.nan, math.nan)
+    d = a - b
+    if np.all(d == d[0]):
+        # No spread: scipy would warn and give nan; a constant nonzero
+        # difference is as decisive as it gets, a zero one says nothing.
+        if d[0] == 0:
+            return TestResult(math.nan, float(n - 1), math.nan)
+        t = math.copysign(math.inf, d[0])
+        hit = (t > 0) == (alternative == "greater")
+        return TestResult(t, float(n - 1), 0.0 if hit else 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = stats.ttest_rel(a, b, alternative=alternative)
+    return TestResult(_f(r.statistic), _f(r.df), _f(r.pvalue))
+
+
+def welch_t(a, b, alternative: str = "greater") -> TestResult:
+    """One-tailed Welch test of mean(a) - mean(b) (scipy.stats.ttest_ind, equal_var=False)."""
+    from scipy import stats
+
+    _check_alternative(alternative)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.size < 2 or b.size < 2 or (np.var(a) == 0 and np.var(b) == 0):
+        return TestResult(math.nan, math.nan, math.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = stats.ttest_ind(a, b, equal_var=False, alternative=alternative)
+    return TestResult(_f(r.statistic), _f(r.df), _f(r.pvalue))
+
+
+def cohens_dz(a, b) -> float:
+    """Cohen's d_z: mean of the paired differences a - b over their sample SD."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    if d.size < 2:
+        return math.nan
+    sd = float(np.std(d, ddof=1))
+    if sd == 0:
+        return math.nan
+    return float(np.mean(d)) / sd
+
+
+def ci_mean_diff(a, b, level: float = 0.95) -> tuple[float, float]:
+    """Two-sided t confidence interval of the mean paired difference a - b."""
+    from scipy import stats
+
+    d = np.asarray(a, float) - np.asarray(b, float)
+    n = d.size
+    if n < 2:
+        return (math.nan, math.nan)
+    m = float(np.mean(d))
+    se = float(np.std(d, ddof=1)) / math.sqrt(n)
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * se
+    return (m - half, m + half)
+
+
+def ci_mean(x, level: float = 0.95) -> tuple[float, float]:
+    """Two-sided t confidence interval of one sample's mean (for error bars)."""
+    from scipy import stats
+
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 2:
+        return (math.nan, math.nan)
+    m = float(np.mean(x))
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * float(np.std(x, ddof=1)) / math.sqrt(n)
+    return (m - half, m + half)
+
+
+def binomial_one_sided(k: int, n: int, p: float = 0.5) -> float:
+    """P(X >= k) for X ~ Binomial(n, p): the one-sided test that k of n is more than chance."""
+    from scipy import stats
+
+    if n <= 0:
+        return math.nan
+    return float(stats.binomtest(int(k), int(n), p, alternative="greater").pvalue)
+
+
+def paired_power(dz: float, n: int, alpha: float = 0.05) -> float:
+    """Power of the one-tailed paired t-test with n pairs at true effect d_z (> 0 = hypothesised direction).
+
+    Exact, from the noncentral t: the statistic has df = n - 1 and
+    noncentrality d_z * sqrt(n); power = P(T > t_{1-alpha, n-1}).
+    """
+    from scipy import stats
+
+    if n < 2 or not math.isfinite(dz):
+        return math.nan
+    df = n - 1
+    crit = stats.t.ppf(1 - alpha, df)
+    return float(stats.nct.sf(crit, df, dz * math.sqrt(n)))
+
+
+def n_for_power(dz: float, power: float = 0.80, alpha: float = 0.05, n_max: int = 1_000_000) -> int | None:
+    """Smallest n (>= 2) whose one-tailed paired t-test reaches ``power`` at effect d_z.
+
+    ``dz`` is the effect in the hypothesised direction; None when it is not
+    positive, not finite, or needs more than ``n_max`` participants.
+    """
+    if not math.isfinite(dz) or dz <= 0:
+        return None
+    if paired_power(dz, 2, alpha) >= power:
+        return 2
+    if paired_power(dz, n_max, alpha) < power:
+        return None
+    # Power rises with n, so bisect between a failing and a passing n.
+    lo, hi = 2, 4
+    while paired_power(dz, hi, alpha) < power:
+        lo, hi = hi, min(hi * 2, n_max)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if paired_power(dz, mid, alpha) >= power:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def compare(a_all, b_all, a_paired, b_paired, alternative: str = "greater") -> Comparison:
+    """Everything the report gives for one hypothesis.
+
+    ``a_paired``/``b_paired`` are the values of participants with both
+    conditions (same order); ``a_all``/``b_all`` every value of each condition.
+    """
+    _check_alternative(alternative)
+    a_all, b_all = np.asarray(a_all, float), np.asarray(b_all, float)
+    dz = cohens_dz(a_paired, b_paired)
+    sign = 1.0 if alternative == "greater" else -1.0
+    return Comparison(
+        n_pairs=int(np.asarray(a_paired).size),
+        mean_a=float(np.mean(a_all)) if a_all.size else math.nan,
+        mean_b=float(np.mean(b_all)) if b_all.size else math.nan,
+        paired=paired_t(a_paired, b_paired, alternative),
+        welch=welch_t(a_all, b_all, alternative),
+        dz=dz,
+        ci95=ci_mean_diff(a_paired, b_paired),
+        n_for_80_power=n_for_power(sign * dz),
+    )
