@@ -1,14 +1,110 @@
-"""`handover analyze` (placeholder until its issue lands)."""
+"""`handover analyze`: session logs to the H1-H4 tests, a report JSON and figures."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("analyze", help="(not yet available)")
+    p = sub.add_parser(
+        "analyze",
+        help="analyse study session logs: H1-H4 tests, report JSON, Fig. 6/7 plots",
+        description="Validate every session log, build the participant x condition table and run "
+        "H1-H4 (one-tailed paired t-tests with Welch alongside, d_z, 95%% CI) and the forced-choice "
+        "binomial tests. Pilot logs are left out unless --include-pilot.",
+    )
+    p.add_argument("paths", nargs="+", metavar="SESSIONS_DIR_OR_FILES", help="session log files or folders of them (*.json, searched recursively)")
+    p.add_argument("--out", metavar="report.json", help="write the report JSON here")
+    p.add_argument("--plots", metavar="DIR", help="write fig6.png (targets, matches) and fig7.png (SUS, TLX) here")
+    p.add_argument("--include-pilot", action="store_true", help="use pilot (e.g. simulated) sessions too")
+    p.add_argument("--skip-bad", action="store_true", help="skip unreadable or invalid logs (each is named) instead of stopping")
     p.set_defaults(run=run)
 
 
-def run(args) -> int:
-    from core.errors import InputError
+def fmt(x, digits: int = 2) -> str:
+    """A number for the terminal; '-' for missing."""
+    if x is None:
+        return "-"
+    if isinstance(x, int):
+        return str(x)
+    return f"{x:.{digits}f}"
 
-    raise InputError("analyze", "this command is not available yet")
+
+def fmt_p(p) -> str:
+    if p is None:
+        return "-"
+    return "<0.0001" if p < 0.0001 else f"{p:.4f}"
+
+
+def print_report(console, report, loaded) -> None:
+    """Rich tables of the participant x condition table, H1-H4 and the forced choices."""
+    from rich.table import Table
+
+    from core.analysis import HYPOTHESES, MEASURES
+
+    pilots = sum(1 for s in loaded.sessions if s.pilot)
+    kinds = f"{len(loaded.sessions) - pilots} real, {pilots} pilot"
+    console.print(f"[bold]{report['sessions']} sessions[/] ({kinds}; pilot logs "
+                  f"{'included' if report['pilot_included'] else 'left out'})")
+    for line in loaded.skipped_bad:
+        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False)
+    if loaded.skipped_pilot:
+        console.print(f"[yellow]left out {len(loaded.skipped_pilot)} pilot log(s)[/] (use --include-pilot)")
+    for s in loaded.sessions:
+        if not s.complete:
+            missing = [c for c in ("robot", "human") if c not in s.rounds]
+            console.print(f"[yellow]incomplete session[/] {s.participant} ({s.path}): finished rounds used; "
+                          f"missing {', '.join(missing) or 'nothing'}; "
+                          f"{s.dropped_rounds} unfinished round(s) left out", highlight=False)
+
+    t = Table(title="Participant x condition")
+    t.add_column("participant")
+    t.add_column("condition")
+    for m in MEASURES:
+        t.add_column(m, justify="right")
+    for row in report["table"]:
+        t.add_row(row["participant"], row["condition"], *[fmt(row[m]) for m in MEASURES])
+    console.print(t)
+
+    h = Table(title="Hypotheses (one-tailed, robot - human)")
+    for col in ("", "measure", "direction", "M robot", "M human", "paired t(df)", "p", "Welch t(df)", "p (Welch)",
+                "d_z", "95% CI of diff", "n for 80%"):
+        h.add_column(col, justify="right" if col not in ("", "measure", "direction") else "left")
+    for name in HYPOTHESES:
+        r = report["hypotheses"][name]
+        pt, wt = r["paired"], r["welch"]
+        lo, hi = r["ci95"]
+        h.add_row(
+            name, r["measure"], r["direction"], fmt(r["means"]["robot"]), fmt(r["means"]["human"]),
+            f"{fmt(pt['t'])}({fmt(pt['df'], 0)})", fmt_p(pt["p"]),
+            f"{fmt(wt['t'])}({fmt(wt['df'], 1)})", fmt_p(wt["p"]),
+            fmt(r["dz"]), f"[{fmt(lo)}, {fmt(hi)}]", fmt(r["n_for_80_power"]),
+        )
+    console.print(h)
+
+    f = Table(title="Forced choice (one-sided binomial vs 50%)")
+    for col in ("question", "robot", "human", "predicted", "p"):
+        f.add_column(col)
+    from core.analysis import FORCED_CHOICE
+
+    for q, r in report["forced_choice"].items():
+        f.add_row(q, str(r["robot"]), str(r["human"]), FORCED_CHOICE[q], fmt_p(r["p"]))
+    console.print(f)
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    from core.analysis import analyze_paths, write_report
+
+    console = Console()
+    report, loaded = analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
+    print_report(console, report, loaded)
+    if args.out:
+        write_report(report, args.out)
+        console.print(f"report: {args.out}", highlight=False)
+    if args.plots:
+        from core.figures import ERROR_BARS, write_figures
+
+        for p in write_figures(report, args.plots):
+            console.print(f"figure: {p}", highlight=False)
+        console.print(f"(error bars: {ERROR_BARS})")
+    return 0

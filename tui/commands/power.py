@@ -1,14 +1,53 @@
-"""`handover power` (placeholder until its issue lands)."""
+"""`handover power`: participants needed for 80% power per hypothesis, from observed effects."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("power", help="(not yet available)")
+    p = sub.add_parser(
+        "power",
+        help="participants needed for 80%% power (alpha 0.05, one-tailed) per hypothesis",
+        description="From the observed Cohen's d_z of each hypothesis (H1-H4), the number of participants "
+        "a paired one-tailed t-test needs for the target power, computed exactly from the noncentral t.",
+    )
+    p.add_argument("paths", nargs="+", metavar="DIR", help="session log files or folders of them")
+    p.add_argument("--include-pilot", action="store_true", help="use pilot (e.g. simulated) sessions too")
+    p.add_argument("--skip-bad", action="store_true", help="skip unreadable or invalid logs instead of stopping")
+    p.add_argument("--power", type=float, default=0.80, help="target power (default 0.80)")
+    p.add_argument("--alpha", type=float, default=0.05, help="one-tailed alpha (default 0.05)")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from core import stats
+    from core.analysis import HYPOTHESES, analyze_paths
     from core.errors import InputError
 
-    raise InputError("power", "this command is not available yet")
+    if not 0 < args.power < 1 or not 0 < args.alpha < 1:
+        raise InputError("power", "--power and --alpha must be in (0, 1)")
+    console = Console()
+    report, loaded = analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
+    for line in loaded.skipped_bad:
+        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False)
+    console.print(f"{report['sessions']} sessions; pilot logs {'included' if report['pilot_included'] else 'left out'}")
+    t = Table(title=f"Participants for {args.power:.0%} power, alpha {args.alpha} one-tailed (paired t, noncentral t)")
+    for col in ("", "measure", "direction", "n now", "d_z", "power now", "n needed"):
+        t.add_column(col)
+    for name, (measure, alternative) in HYPOTHESES.items():
+        r = report["hypotheses"][name]
+        dz = r["dz"]
+        n_now = int(r["paired"]["df"] + 1) if r["paired"]["df"] is not None else 0
+        effect = None if dz is None else (dz if alternative == "greater" else -dz)
+        now = stats.paired_power(effect, n_now, args.alpha) if effect is not None and n_now >= 2 else None
+        need = stats.n_for_power(effect, args.power, args.alpha) if effect is not None else None
+        if need is None:
+            need_text = "-" if effect is None else "never (effect not in the hypothesised direction)" if effect <= 0 else "> 1e6"
+        else:
+            need_text = str(need)
+        t.add_row(name, measure, r["direction"], str(n_now), "-" if dz is None else f"{dz:.3f}",
+                  "-" if now is None else f"{now:.1%}", need_text)
+    console.print(t)
+    return 0

@@ -1,0 +1,429 @@
+"""Session logs to the paper's results (Section IV-D, SPEC 7).
+
+Loading refuses any file that is not a usable session log with an
+``InputError`` naming it (empty, binary, not JSON, truncated, wrong schema,
+fields missing or out of range). Pilot logs are left out unless asked for.
+
+Incomplete sessions (``complete: false``): a round is used when it ended,
+i.e. when both its surveys were answered (a round cut off by a crash has too
+few targets and matches to compare); such a participant enters a paired test
+only for the measures where both conditions exist, and the Welch test and the
+condition means use every value there is. A missing final survey leaves the
+participant out of the forced-choice counts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import InputError
+
+SCHEMA = 1
+"""Report schema; also the session-log schema this module reads."""
+CONDITIONS = ("robot", "human")
+"""Robot-initiated and human-initiated handover, as named in the logs."""
+MAX_LOG_BYTES = 256 << 20
+
+# SPEC 7: measure and hypothesised sign of robot - human.
+HYPOTHESES: dict[str, tuple[str, str]] = {
+    "H1": ("targets_found", "greater"),
+    "H2": ("matches", "greater"),
+    "H3": ("sus", "greater"),
+    "H4": ("tlx", "less"),
+}
+DIRECTION_TEXT = {"greater": "robot > human", "less": "robot < human"}
+# The answer each forced-choice question predicts: the human-initiated round
+# needed more effort (H4's reading), the robot-initiated robot looked smarter.
+FORCED_CHOICE = {"more_effort": "human", "more_intelligent": "robot"}
+TLX_SUBSCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
+MEASURES = ("targets_found", "matches", "tlx", "sus", "handovers", "mean_response_s")
+
+
+@dataclass(frozen=True)
+class RoundRecord:
+    """The measures of one finished round."""
+
+    condition: str
+    """`robot` or `human`."""
+    targets_found: int
+    """Balls the robot reached."""
+    matches: int
+    """Card pairs the participant matched."""
+    tlx: float | None
+    """Raw NASA-TLX score, 0-100 (None when the survey is missing)."""
+    sus: float | None
+    """SUS score, 0-100 (None when the survey is missing)."""
+    handovers: int
+    """Handovers in the round."""
+    mean_response_s: float | None
+    """Mean alarm-to-response latency in seconds (None without alarms answered)."""
+
+
+@dataclass(frozen=True)
+class SessionRecord:
+    """What the analysis takes from one session log."""
+
+    path: str
+    """File it came from."""
+    participant: str
+    """Participant id."""
+    pilot: bool
+    """A pilot (e.g. simulated) session."""
+    complete: bool
+    """The session reached its end."""
+    rounds: dict[str, RoundRecord]
+    """Finished rounds by condition."""
+    dropped_rounds: int
+    """Rounds in the log left out because they did not finish."""
+    more_effort: str | None
+    """Final survey: which condition needed more mental effort."""
+    more_intelligent: str | None
+    """Final survey: in which condition the robot seemed more intelligent."""
+
+
+@dataclass
+class LoadResult:
+    """Sessions read from the command line's paths."""
+
+    sessions: list[SessionRecord] = field(default_factory=list)
+    """Usable sessions (pilot ones included only when asked)."""
+    skipped_bad: list[str] = field(default_factory=list)
+    """One line per bad file skipped (with --skip-bad)."""
+    skipped_pilot: list[str] = field(default_factory=list)
+    """Pilot logs left out."""
+
+
+# -- finding and reading files ------------------------------------------------
+
+def collect_files(paths: list[str | Path]) -> list[Path]:
+    """Files named, plus every ``*.json`` under directories named (sorted)."""
+    out: list[Path] = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*.json") if q.is_file() and not q.name.startswith("."))
+            if not found:
+                raise InputError(p, "no session logs (*.json) in this directory")
+            out.extend(found)
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise InputError(p, "no such file or directory")
+    seen: set[Path] = set()
+    unique = []
+    for p in out:
+        key = p.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(p)
+    return unique
+
+
+def read_json(path: Path) -> Any:
+    """Parse one file, turning every way it can be unreadable into one InputError."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_LOG_BYTES:
+            raise InputError(path, f"file too large for a session log ({size} bytes)")
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
+    if not raw.strip():
+        raise InputError(path, "empty file, not a session log")
+    if b"\x00" in raw:
+        raise InputError(path, "binary file, not a session log")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, "binary or non-UTF-8 file, not a session log") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        # A cut-off file fails at its very end, or inside its last string.
+        if exc.pos >= len(text.rstrip()) or exc.msg.startswith("Unterminated string"):
+            raise InputError(path, "truncated JSON: the file ends before the log does", line=exc.lineno) from None
+        raise InputError(path, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
+    except RecursionError:
+        raise InputError(path, "JSON nested too deeply") from None
+
+
+# -- validation ---------------------------------------------------------------
+
+def _session_validator() -> Callable[[Any, str], Any] | None:
+    try:
+        from .session import validate_session  # the writer's own schema check
+    except ImportError:
+        return None
+    return validate_session
+
+
+def _num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _count(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+
+def _need(ok: bool, path, what: str) -> None:
+    if not ok:
+        raise InputError(path, what)
+
+
+def _score(survey, path, where: str, name: str) -> float | None:
+    if survey is None:
+        return None
+    _need(isinstance(survey, dict), path, f"{where}: {name} must be an object")
+    score = survey.get("score")
+    if score is None:
+        return None
+    _need(_num(score) and 0 <= score <= 100, path, f"{where}: {name}.score must be a number in 0-100")
+    return float(score)
+
+
+def _check_tlx(tlx, path, where: str) -> float | None:
+    score = _score(tlx, path, f"{where}", "tlx")
+    if score is None:
+        return None
+    parts = [tlx.get(k) for k in TLX_SUBSCALES]
+    if all(p is not None for p in parts):
+        _need(all(_num(p) and 0 <= p <= 100 for p in parts), path, f"{where}: tlx subscales must be numbers in 0-100")
+        _need(abs(sum(parts) / 6 - score) < 0.01, path, f"{where}: tlx.score is not the mean of its six subscales")
+    return score
+
+
+def _check_sus(sus, path, where: str) -> float | None:
+    score = _score(sus, path, where, "sus")
+    if score is None:
+        return None
+    items = sus.get("items")
+    if items is not None:
+        _need(
+            isinstance(items, list) and len(items) == 10 and all(isinstance(i, int) and 1 <= i <= 5 for i in items),
+            path, f"{where}: sus.items must be 10 answers in 1-5",
+        )
+        expect = 2.5 * sum((v - 1) if k % 2 == 0 else (5 - v) for k, v in enumerate(items))
+        _need(abs(expect - score) < 0.01, path, f"{where}: sus.score does not match its items")
+    return score
+
+
+def parse_session(data: Any, path: str | Path) -> SessionRecord:
+    """Check one parsed log and extract what the analysis uses; InputError if unusable."""
+    path = str(path)
+    _need(isinstance(data, dict), path, "not a session log: the top level must be a JSON object")
+    _need("schema" in data, path, "not a session log: no 'schema' key")
+    schema = data["schema"]
+    _need(schema == SCHEMA and not isinstance(schema, bool), path,
+          f"session-log schema {schema!r} is not supported (this version reads schema {SCHEMA})")
+    validator = _session_validator()
+    if validator is not None:
+        try:
+            validator(data, path)
+        except InputError:
+            raise
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+            # A validator that trips over a malformed log is still a refusal.
+            raise InputError(path, f"not a valid session log ({type(exc).__name__}: {exc})") from None
+    participant = data.get("participant")
+    _need(isinstance(participant, str) and participant.strip() != "", path, "participant must be a non-empty string")
+    _need(isinstance(data.get("pilot"), bool), path, "pilot must be true or false")
+    _need(isinstance(data.get("complete"), bool), path, "complete must be true or false")
+    rounds = data.get("rounds")
+    _need(isinstance(rounds, list), path, "rounds must be a list")
+    _need(len(rounds) <= 2, path, f"{len(rounds)} rounds, a session has two")
+    kept: dict[str, RoundRecord] = {}
+    dropped = 0
+    seen: set[str] = set()
+    for k, r in enumerate(rounds):
+        where = f"rounds[{k}]"
+        _need(isinstance(r, dict), path, f"{where} must be an object")
+        cond = r.get("condition")
+        _need(cond in CONDITIONS, path, f"{where}: condition must be 'robot' or 'human', not {cond!r}")
+        _need(cond not in seen, path, f"{where}: condition {cond!r} appears twice")
+        seen.add(cond)
+        for key in ("targets_found", "matches", "handovers"):
+            _need(_count(r.get(key)), path, f"{where}: {key} must be a whole number >= 0")
+        lat = r.get("response_latency_s", [])
+        _need(isinstance(lat, list) and all(_num(x) and x >= 0 for x in lat), path,
+              f"{where}: response_latency_s must be a list of seconds >= 0")
+        tlx = _check_tlx(r.get("tlx"), path, where)
+        sus = _check_sus(r.get("sus"), path, where)
+        if data["complete"]:
+            _need(tlx is not None and sus is not None, path, f"{where}: a complete session needs tlx and sus scores")
+        elif tlx is None or sus is None:
+            dropped += 1
+            continue
+        kept[cond] = RoundRecord(
+            condition=cond,
+            targets_found=r["targets_found"],
+            matches=r["matches"],
+            tlx=tlx,
+            sus=sus,
+            handovers=r["handovers"],
+            mean_response_s=(sum(lat) / len(lat)) if lat else None,
+        )
+    if data["complete"]:
+        _need(len(kept) == 2, path, "a complete session needs one round of each condition")
+    final = data.get("final_survey")
+    choices: dict[str, str | None] = {q: None for q in FORCED_CHOICE}
+    if final is not None:
+        _need(isinstance(final, dict), path, "final_survey must be an object")
+        for q in FORCED_CHOICE:
+            v = final.get(q)
+            _need(v is None or v in CONDITIONS, path, f"final_survey.{q} must be 'robot' or 'human'")
+            choices[q] = v
+    elif data["complete"]:
+        raise InputError(path, "a complete session needs its final_survey")
+    return SessionRecord(
+        path=path,
+        participant=participant,
+        pilot=data["pilot"],
+        complete=data["complete"],
+        rounds=kept,
+        dropped_rounds=dropped,
+        more_effort=choices["more_effort"],
+        more_intelligent=choices["more_intelligent"],
+    )
+
+
+def load_session(path: str | Path) -> SessionRecord:
+    """Read and check one log file."""
+    return parse_session(read_json(Path(path)), path)
+
+
+def load_sessions(paths: list[str | Path], include_pilot: bool = False, skip_bad: bool = False) -> LoadResult:
+    """Every log under ``paths``; a bad file raises unless ``skip_bad``.
+
+    Two usable logs of the same participant are refused: merging them or
+    picking one would be a silent choice about someone's data.
+    """
+    result = LoadResult()
+    for p in collect_files(paths):
+        try:
+            rec = load_session(p)
+        except InputError as exc:
+            if not skip_bad:
+                raise
+            result.skipped_bad.append(str(exc))
+            continue
+        if rec.pilot and not include_pilot:
+            result.skipped_pilot.append(str(p))
+            continue
+        result.sessions.append(rec)
+    by_id: dict[str, str] = {}
+    for rec in result.sessions:
+        if rec.participant in by_id:
+            raise InputError(rec.path, f"participant {rec.participant} is also in {by_id[rec.participant]}; "
+                                       "give only one log per participant")
+        by_id[rec.participant] = rec.path
+    return result
+
+
+# -- the report ---------------------------------------------------------------
+
+def _clean(x):
+    """JSON-safe: nan and inf become None; tuples become lists."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    return x
+
+
+def build_table(sessions: list[SessionRecord]) -> list[dict[str, Any]]:
+    """The participant x condition table, one row per finished round."""
+    rows = []
+    for rec in sorted(sessions, key=lambda s: s.participant):
+        for cond in CONDITIONS:
+            r = rec.rounds.get(cond)
+            if r is None:
+                continue
+            rows.append({
+                "participant": rec.participant,
+                "condition": cond,
+                "targets_found": r.targets_found,
+                "matches": r.matches,
+                "tlx": r.tlx,
+                "sus": r.sus,
+                "handovers": r.handovers,
+                "mean_response_s": r.mean_response_s,
+            })
+    return rows
+
+
+def measure_values(table: list[dict[str, Any]], measure: str):
+    """(all robot values, all human values, paired robot, paired human) of one measure."""
+    cells: dict[str, dict[str, float]] = {}
+    for row in table:
+        v = row[measure]
+        if v is not None:
+            cells.setdefault(row["participant"], {})[row["condition"]] = float(v)
+    robot_all = [c["robot"] for c in cells.values() if "robot" in c]
+    human_all = [c["human"] for c in cells.values() if "human" in c]
+    both = [c for c in cells.values() if len(c) == 2]
+    return robot_all, human_all, [c["robot"] for c in both], [c["human"] for c in both]
+
+
+def build_report(sessions: list[SessionRecord], files: list[str], pilot_included: bool) -> dict[str, Any]:
+    """The report JSON of issue 4 (schema 1)."""
+    from . import stats
+
+    table = build_table(sessions)
+    hypotheses = {}
+    for name, (measure, alternative) in HYPOTHESES.items():
+        ra, ha, rp, hp = measure_values(table, measure)
+        c = stats.compare(ra, ha, rp, hp, alternative)
+        hypotheses[name] = {
+            "measure": measure,
+            "direction": DIRECTION_TEXT[alternative],
+            "means": {"robot": c.mean_a, "human": c.mean_b},
+            "paired": {"t": c.paired.t, "df": c.paired.df, "p": c.paired.p},
+            "welch": {"t": c.welch.t, "df": c.welch.df, "p": c.welch.p},
+            "dz": c.dz,
+            "ci95": list(c.ci95),
+            "n_for_80_power": c.n_for_80_power,
+        }
+    forced = {}
+    for q, predicted in FORCED_CHOICE.items():
+        answers = [getattr(s, q) for s in sessions if getattr(s, q) is not None]
+        k = {cond: answers.count(cond) for cond in CONDITIONS}
+        forced[q] = {"robot": k["robot"], "human": k["human"],
+                     "p": stats.binomial_one_sided(k[predicted], len(answers))}
+    return _clean({
+        "schema": SCHEMA,
+        "sessions": len(sessions),
+        "pilot_included": pilot_included,
+        "files": list(files),
+        "table": table,
+        "hypotheses": hypotheses,
+        "forced_choice": forced,
+    })
+
+
+def analyze_paths(paths: list[str | Path], include_pilot: bool = False, skip_bad: bool = False):
+    """Load and analyse: (report dict, LoadResult). InputError when nothing is left to analyse."""
+    loaded = load_sessions(paths, include_pilot=include_pilot, skip_bad=skip_bad)
+    if not loaded.sessions:
+        why = []
+        if loaded.skipped_pilot:
+            why.append(f"{len(loaded.skipped_pilot)} pilot log(s) left out (add --include-pilot to use them)")
+        if loaded.skipped_bad:
+            why.append(f"{len(loaded.skipped_bad)} bad file(s) skipped")
+        where = ", ".join(str(p) for p in paths)
+        raise InputError(where, "no sessions to analyse" + (": " + "; ".join(why) if why else ""))
+    report = build_report(loaded.sessions, [s.path for s in loaded.sessions], include_pilot)
+    return report, loaded
+
+
+def write_report(report: dict[str, Any], path: str | Path) -> None:
+    """Write the report JSON (atomically, so a reader never sees half of it)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    tmp.replace(path)

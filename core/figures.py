@@ -1,0 +1,100 @@
+"""PNG figures in the style of the paper's Fig. 6 and Fig. 7, from a report dict.
+
+Bars are condition means; error bars are the two-sided 95% t confidence
+interval of each condition's mean (all participants with that measure);
+significance marks come from the one-tailed paired test of the hypothesis:
+``***`` p < 0.001, ``**`` p < 0.01, ``*`` p < 0.05, ``n.s.`` otherwise,
+``n/a`` when the test is undefined. matplotlib is imported inside the
+functions, with the Agg backend, so nothing needs a display.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from .analysis import HYPOTHESES, measure_values
+
+FIGURES = {
+    "fig6": ("Objective performance", (("targets_found", "Robot targets found"), ("matches", "Human matches made"))),
+    "fig7": ("Rated usability and workload (0-100)", (("sus", "Usability (SUS)"), ("tlx", "Workload (NASA-TLX)"))),
+}
+COLOURS = {"robot": "#1f77b4", "human": "#ff7f0e"}
+LABELS = {"robot": "Robot-initiated", "human": "Human-initiated"}
+ERROR_BARS = "95% CI of the mean"
+
+
+def stars(p: float | None) -> str:
+    """Significance mark of a one-tailed p-value."""
+    if p is None or not math.isfinite(p):
+        return "n/a"
+    if p < 0.001:
+        return "***"
+    if p < 0.01:
+        return "**"
+    if p < 0.05:
+        return "*"
+    return "n.s."
+
+
+def _hypothesis_of(measure: str) -> str:
+    return next(h for h, (m, _) in HYPOTHESES.items() if m == measure)
+
+
+def _panel(ax, report: dict[str, Any], measure: str, title: str) -> None:
+    import numpy as np
+
+    from .stats import ci_mean
+
+    robot, human, _, _ = measure_values(report["table"], measure)
+    xs, tops = [0, 1], []
+    for x, (cond, vals) in zip(xs, (("robot", robot), ("human", human))):
+        mean = float(np.mean(vals)) if vals else 0.0
+        lo, hi = ci_mean(vals) if len(vals) >= 2 else (math.nan, math.nan)
+        err = [[mean - lo], [hi - mean]] if math.isfinite(lo) else None
+        ax.bar(x, mean, width=0.6, color=COLOURS[cond], yerr=err, capsize=6, label=LABELS[cond])
+        ax.text(x, 0, f"M = {mean:.2f}\nn = {len(vals)}", ha="center", va="bottom", fontsize=8, color="white")
+        tops.append(hi if math.isfinite(hi) else mean)
+    hyp = report["hypotheses"][_hypothesis_of(measure)]
+    p = hyp["paired"]["p"]
+    top = max(tops + [1e-9])
+    y = top * 1.08
+    ax.plot([0, 0, 1, 1], [y, y * 1.03, y * 1.03, y], color="black", linewidth=1)
+    mark = stars(p)
+    ptext = f"p = {p:.3f}" if p is not None else "p undefined"
+    ax.text(0.5, y * 1.05, f"{mark}  ({ptext})", ha="center", va="bottom", fontsize=9)
+    ax.set_ylim(0, y * 1.25)
+    ax.set_xticks(xs, [LABELS["robot"], LABELS["human"]])
+    ax.set_title(f"{title}\n{_hypothesis_of(measure)}: {hyp['direction']}", fontsize=10)
+
+
+def make_figure(report: dict[str, Any], name: str, path: str | Path) -> Path:
+    """Write one figure (``fig6`` or ``fig7``) as PNG; returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    suptitle, panels = FIGURES[name]
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4.2), dpi=100)
+    try:
+        for ax, (measure, title) in zip(axes, panels):
+            _panel(ax, report, measure, title)
+        pilot = " (includes pilot data)" if report.get("pilot_included") else ""
+        fig.suptitle(f"{suptitle}, {report['sessions']} sessions{pilot}", fontsize=11)
+        fig.text(0.5, 0.01, f"Bars: means; error bars: {ERROR_BARS}; marks: one-tailed paired t-test",
+                 ha="center", fontsize=8)
+        fig.tight_layout(rect=(0, 0.04, 1, 1))
+        path = Path(path)
+        fig.savefig(path, format="png", metadata={"Software": None})
+    finally:
+        plt.close(fig)
+    return path
+
+
+def write_figures(report: dict[str, Any], out_dir: str | Path) -> list[Path]:
+    """fig6.png and fig7.png in ``out_dir`` (created if needed)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [make_figure(report, name, out / f"{name}.png") for name in FIGURES]

@@ -1,0 +1,243 @@
+"""core.analysis: loading and refusing logs, the table, H1-H4 and the report."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from scipy import stats as ss
+
+from core import analysis
+from core.errors import InputError
+
+
+def sus_items_for(score: float) -> list[int]:
+    """Ten 1-5 answers whose SUS score is ``score`` (a multiple of 2.5)."""
+    points = round(score / 2.5)
+    items = []
+    for k in range(10):
+        give = min(4, points)
+        points -= give
+        items.append(1 + give if k % 2 == 0 else 5 - give)
+    return items
+
+
+def make_round(index, condition, targets, matches, tlx, sus, latencies=(1.5, 2.5)):
+    return {
+        "index": index, "condition": condition, "controller": {"name": condition},
+        "duration_s": 120, "targets_found": targets, "traps": 0, "matches": matches,
+        "handovers": len(latencies), "alarms": len(latencies) if condition == "robot" else 0,
+        "robot_actions": 220, "human_actions": 10, "response_latency_s": list(latencies),
+        "tlx": {k: tlx for k in analysis.TLX_SUBSCALES} | {"score": tlx},
+        "sus": {"items": sus_items_for(sus), "score": sus},
+        "events": [{"t": 0.0, "type": "round_start"}],
+    }
+
+
+def make_log(participant, robot=(24, 19, 45.0, 80.0), human=(19, 17, 60.0, 62.5), pilot=False,
+             more_effort="human", more_intelligent="robot"):
+    return {
+        "schema": 1, "participant": participant, "pilot": pilot, "complete": True,
+        "started_at": "2024-01-01T00:00:00+00:00", "finished_at": "2024-01-01T00:10:00+00:00",
+        "app_version": "0.1.0", "config": {}, "layout": {"name": "paper-5x12", "map": "S.\n..", "start_heading": "N"},
+        "policy": {"sha256": "0" * 64, "seed": 0, "episodes": 9000},
+        "condition_order": ["robot", "human"],
+        "rounds": [make_round(0, "robot", *robot), make_round(1, "human", *human)],
+        "final_survey": {"more_effort": more_effort, "more_intelligent": more_intelligent,
+                         "age_range": "25-34", "gaming": "sometimes", "free_text": ""},
+    }
+
+
+ROBOT_T = [24, 26, 22, 25, 23, 27, 21]
+HUMAN_T = [19, 22, 18, 21, 20, 17, 18]
+
+
+def write_study(tmp_path, n=7, **kw):
+    for i in range(n):
+        log = make_log(f"P{i + 1:02d}", robot=(ROBOT_T[i], 19 + i % 3, 40.0 + i, 80.0 - 2.5 * (i % 2)),
+                       human=(HUMAN_T[i], 16 + i % 4, 60.0 - i % 3, 62.5 + 2.5 * i), **kw)
+        (tmp_path / f"P{i + 1:02d}.json").write_text(json.dumps(log))
+    return tmp_path
+
+
+def test_report_shape_and_h1_against_scipy(tmp_path):
+    report, loaded = analysis.analyze_paths([write_study(tmp_path)])
+    assert set(report) == {"schema", "sessions", "pilot_included", "files", "table", "hypotheses", "forced_choice"}
+    assert report["schema"] == 1 and report["sessions"] == 7 and report["pilot_included"] is False
+    assert len(report["files"]) == 7 and len(report["table"]) == 14
+    assert set(report["table"][0]) == {"participant", "condition", "targets_found", "matches", "tlx", "sus",
+                                       "handovers", "mean_response_s"}
+    assert report["table"][0]["mean_response_s"] == pytest.approx(2.0)
+    h1 = report["hypotheses"]["H1"]
+    assert h1["measure"] == "targets_found" and h1["direction"] == "robot > human"
+    assert h1["means"]["robot"] == pytest.approx(sum(ROBOT_T) / 7)
+    ref = ss.ttest_rel(ROBOT_T, HUMAN_T, alternative="greater")
+    assert h1["paired"]["t"] == pytest.approx(ref.statistic) and h1["paired"]["df"] == 6
+    assert h1["paired"]["p"] == pytest.approx(ref.pvalue)
+    welch = ss.ttest_ind(ROBOT_T, HUMAN_T, equal_var=False, alternative="greater")
+    assert h1["welch"]["p"] == pytest.approx(welch.pvalue)
+    assert h1["ci95"][0] < h1["means"]["robot"] - h1["means"]["human"] < h1["ci95"][1]
+    assert isinstance(h1["n_for_80_power"], int)
+    h4 = report["hypotheses"]["H4"]
+    assert h4["measure"] == "tlx" and h4["direction"] == "robot < human" and h4["paired"]["t"] < 0
+    assert h4["paired"]["p"] < 0.5
+    fc = report["forced_choice"]
+    assert fc["more_effort"] == {"robot": 0, "human": 7, "p": pytest.approx(0.0078125)}
+    assert fc["more_intelligent"]["robot"] == 7 and fc["more_intelligent"]["p"] == pytest.approx(0.0078125)
+    json.dumps(report, allow_nan=False)
+
+
+def test_forced_choice_counts_the_hypothesised_answer(tmp_path):
+    for i, ans in enumerate(["robot", "human", "human"]):
+        (tmp_path / f"P{i}.json").write_text(json.dumps(make_log(f"P{i}", more_effort=ans)))
+    fc = analysis.analyze_paths([tmp_path])[0]["forced_choice"]["more_effort"]
+    assert (fc["robot"], fc["human"]) == (1, 2)
+    assert fc["p"] == pytest.approx(ss.binomtest(2, 3, 0.5, alternative="greater").pvalue)
+
+
+def test_pilot_logs_left_out_unless_asked(tmp_path):
+    (tmp_path / "real.json").write_text(json.dumps(make_log("P01")))
+    (tmp_path / "sim.json").write_text(json.dumps(make_log("SIM01", pilot=True)))
+    report, loaded = analysis.analyze_paths([tmp_path])
+    assert report["sessions"] == 1 and report["pilot_included"] is False
+    assert loaded.skipped_pilot == [str(tmp_path / "sim.json")]
+    report, _ = analysis.analyze_paths([tmp_path], include_pilot=True)
+    assert report["sessions"] == 2 and report["pilot_included"] is True
+
+
+def test_only_pilot_logs_says_so(tmp_path):
+    (tmp_path / "sim.json").write_text(json.dumps(make_log("SIM01", pilot=True)))
+    with pytest.raises(InputError, match="no sessions to analyse: 1 pilot log.*--include-pilot"):
+        analysis.analyze_paths([tmp_path])
+
+
+def test_too_few_participants_give_nulls_not_nan(tmp_path):
+    (tmp_path / "a.json").write_text(json.dumps(make_log("P01")))
+    report, _ = analysis.analyze_paths([tmp_path])
+    h1 = report["hypotheses"]["H1"]
+    assert h1["paired"]["p"] is None and h1["dz"] is None and h1["n_for_80_power"] is None
+    json.dumps(report, allow_nan=False)
+
+
+def test_incomplete_session_uses_finished_rounds_only(tmp_path):
+    write_study(tmp_path, n=3)
+    log = make_log("P09", robot=(30, 25, 30.0, 90.0))
+    log["complete"] = False
+    log["finished_at"] = None
+    log["final_survey"] = None
+    del log["rounds"][1]["tlx"]  # crashed before the second round's surveys
+    (tmp_path / "P09.json").write_text(json.dumps(log))
+    report, loaded = analysis.analyze_paths([tmp_path])
+    rec = next(s for s in loaded.sessions if s.participant == "P09")
+    assert set(rec.rounds) == {"robot"} and rec.dropped_rounds == 1
+    h1 = report["hypotheses"]["H1"]
+    assert h1["paired"]["df"] == 2  # P09 has no pair
+    assert h1["means"]["robot"] == pytest.approx((24 + 26 + 22 + 30) / 4)  # but counts in the means
+    assert report["forced_choice"]["more_effort"]["human"] == 3
+
+
+def test_duplicate_participant_refused(tmp_path):
+    (tmp_path / "a.json").write_text(json.dumps(make_log("P01")))
+    (tmp_path / "b.json").write_text(json.dumps(make_log("P01")))
+    with pytest.raises(InputError, match="P01 is also in"):
+        analysis.analyze_paths([tmp_path])
+
+
+BAD = {
+    "empty.json": (b"", "empty file"),
+    "blank.json": (b"  \n", "empty file"),
+    "binary.json": (bytes(range(256)), "binary"),
+    "latin1.json": ("{\"participant\": \"Jos\xe9\"}".encode("latin-1"), "binary or non-UTF-8"),
+    "junk.json": (b"participant: P01\n", "not valid JSON"),
+    "truncated.json": (json.dumps(make_log("P01"))[:200].encode(), "truncated JSON"),
+    "list.json": (b"[1, 2, 3]", "top level must be a JSON object"),
+    "noschema.json": (b"{\"participant\": \"P01\"}", "no 'schema' key"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_unreadable_files_refused_with_their_name(tmp_path, name):
+    data, message = BAD[name]
+    p = tmp_path / name
+    p.write_bytes(data)
+    with pytest.raises(InputError, match=message) as err:
+        analysis.load_session(p)
+    assert str(p) in str(err.value) and "\n" not in str(err.value)
+
+
+def _mutations():
+    def schema2(log): log["schema"] = 2
+    def schema_str(log): log["schema"] = "1"
+    def no_rounds(log): del log["rounds"]
+    def bad_condition(log): log["rounds"][0]["condition"] = "teleop"
+    def twice(log): log["rounds"][1]["condition"] = "robot"
+    def negative(log): log["rounds"][0]["targets_found"] = -1
+    def float_count(log): log["rounds"][0]["matches"] = 2.5
+    def tlx_range(log): log["rounds"][0]["tlx"]["score"] = 140
+    def tlx_mean(log): log["rounds"][0]["tlx"]["score"] = 10
+    def sus_items(log): log["rounds"][0]["sus"]["items"] = [3] * 9
+    def sus_score(log): log["rounds"][0]["sus"]["score"] = 12.5
+    def latency(log): log["rounds"][0]["response_latency_s"] = [-1]
+    def pilot_str(log): log["pilot"] = "no"
+    def no_participant(log): log["participant"] = ""
+    def complete_one_round(log): del log["rounds"][1]
+    def complete_no_final(log): log["final_survey"] = None
+    def bad_choice(log): log["final_survey"]["more_effort"] = "both"
+    return {f.__name__: f for f in (schema2, schema_str, no_rounds, bad_condition, twice, negative, float_count,
+                                     tlx_range, tlx_mean, sus_items, sus_score, latency, pilot_str,
+                                     no_participant, complete_one_round, complete_no_final, bad_choice)}
+
+
+MUTATIONS = _mutations()
+
+
+@pytest.mark.parametrize("name", sorted(MUTATIONS))
+def test_wrong_schema_or_fields_refused(tmp_path, name):
+    log = make_log("P01")
+    MUTATIONS[name](log)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(log))
+    with pytest.raises(InputError) as err:
+        analysis.load_session(p)
+    assert str(err.value).startswith(str(p))
+
+
+def test_schema_message_names_the_version(tmp_path):
+    log = make_log("P01")
+    log["schema"] = 2
+    p = tmp_path / "new.json"
+    p.write_text(json.dumps(log))
+    with pytest.raises(InputError, match="schema 2 is not supported"):
+        analysis.load_session(p)
+
+
+def test_skip_bad_names_each_and_goes_on(tmp_path):
+    write_study(tmp_path, n=2)
+    (tmp_path / "empty.json").write_bytes(b"")
+    (tmp_path / "trunc.json").write_text('{"schema": 1, "rounds": [')
+    with pytest.raises(InputError, match="empty.json"):
+        analysis.analyze_paths([tmp_path])
+    report, loaded = analysis.analyze_paths([tmp_path], skip_bad=True)
+    assert report["sessions"] == 2
+    assert len(loaded.skipped_bad) == 2
+    assert any("empty.json" in s for s in loaded.skipped_bad) and any("trunc.json" in s for s in loaded.skipped_bad)
+
+
+def test_paths_missing_or_empty_dir(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        analysis.collect_files([tmp_path / "nope"])
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "x.jsonl").write_text("{}\n")  # journals are not logs
+    with pytest.raises(InputError, match="no session logs"):
+        analysis.collect_files([tmp_path / "d"])
+
+
+def test_written_report_is_strict_json(tmp_path):
+    (tmp_path / "s").mkdir()
+    report, _ = analysis.analyze_paths([write_study(tmp_path / "s")])
+    out = tmp_path / "r.json"
+    analysis.write_report(report, out)
+    back = json.loads(out.read_text())
+    assert back == json.loads(json.dumps(report))
+    assert not math.isnan(back["hypotheses"]["H2"]["paired"]["t"])
