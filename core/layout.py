@@ -136,13 +136,14 @@ def _type_name(value: Any) -> str:
 
 def _load_yaml(text: str, src: str) -> tuple[Any, Any]:
     """(root node, constructed data) of a single YAML document, or InputError."""
-    loader = yaml.SafeLoader(text)
+    loader = None
     try:
+        loader = yaml.SafeLoader(text)
         node = loader.get_single_node()
         data = loader.construct_document(node) if node is not None else None
     except yaml.reader.ReaderError as exc:
         line = text.count("\n", 0, max(exc.position, 0)) + 1
-        raise InputError(src, f"not a text file (control character {ord(exc.character):#06x})", line) from None
+        raise InputError(src, f"not a text file (control character U+{int(exc.character):04X})", line) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         problem = exc.problem or exc.context or "syntax error"
@@ -154,7 +155,8 @@ def _load_yaml(text: str, src: str) -> tuple[Any, Any]:
     except RecursionError:
         raise InputError(src, "not valid YAML (nested too deeply)") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     return node, data
 
 
