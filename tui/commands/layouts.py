@@ -126,7 +126,7 @@ def _check(files: list[str]) -> int:
             continue
         print(f"{name}: ok ({_summary(layout)})")
     if len(files) > 1:
-        print(f"{len(files) - bad} of {len(files)} layouts ok", file=sys.stderr if bad else sys.stdout)
+        print(f"{len(files) - bad} of {len(files)} layouts ok")
     return 2 if bad else 0
 
 
