@@ -1,0 +1,31 @@
+"""Pluggable handover controllers; importing the package registers them all."""
+
+from __future__ import annotations
+
+from .base import CONTROLLERS, HUMAN, ROBOT, HandoverController, make_controller, register
+from .autonomous import Autonomous
+from .human import HumanInitiated
+from .robot import RobotInitiated, unconfident_mask
+from .teleop import Teleop
+
+# A new controller is one file in this folder: import every module so that its
+# @register runs, without editing this file.
+import importlib as _importlib
+import pkgutil as _pkgutil
+
+for _mod in _pkgutil.iter_modules(__path__):
+    _importlib.import_module(f"{__name__}.{_mod.name}")
+
+__all__ = [
+    "CONTROLLERS",
+    "HUMAN",
+    "ROBOT",
+    "Autonomous",
+    "HandoverController",
+    "HumanInitiated",
+    "RobotInitiated",
+    "Teleop",
+    "make_controller",
+    "register",
+    "unconfident_mask",
+]

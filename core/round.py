@@ -1,0 +1,411 @@
+"""The clock-driven supervised round of SPEC 6, headless.
+
+The app, the tests and the simulated participants all drive this one engine:
+they move its clock with ``advance(t)`` (seconds into the round; a whole
+120 s round may be fast-forwarded in one call) and feed it Space presses and
+L/R/F keys with the time they happened. The robot acts on a fixed grid of
+ticks (every 0.5 s at 2 Hz, the first one 1/rate after the start); at a tie
+the round end comes first, then the tick, then a trap release, then an alarm
+reminder. Every event is a dict ``{"t": seconds, "type": ..., ...}``, kept in
+``events``, returned by the call that caused it and passed to ``on_event``.
+
+Event types: round_start, spawn, robot_action, human_action, take_control,
+return_control, alarm, resume, target_found, trap, round_end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .controllers.base import HUMAN, ROBOT, HandoverController
+from .errors import InputError
+from .world import ACTIONS, EnvSpec, World
+
+EPS = 1e-9  # clock comparisons: tick times are exact multiples, not sums
+
+
+@dataclass(frozen=True)
+class RoundConfig:
+    """Timing of one supervised round."""
+
+    duration_s: float = 120.0
+    """Round length in seconds; 0 = untimed (practice), ended by `finish()`."""
+    action_rate_hz: float = 2.0
+    """Robot actions per second (the tick grid)."""
+    trap_penalty_s: float = 3.0
+    """Seconds the robot stays stuck in the trap before it respawns."""
+    alarm_beeps: int = 3
+    """Terminal bells per alarm (passed to `on_alarm`)."""
+    alarm_interval_s: float = 4.0
+    """While an alarm waits unanswered, ring it again this often; 0 = never repeat."""
+
+    def __post_init__(self) -> None:
+        checks = [
+            (math.isfinite(self.duration_s) and self.duration_s >= 0, "duration_s must be >= 0"),
+            (math.isfinite(self.action_rate_hz) and self.action_rate_hz > 0, "action_rate_hz must be > 0"),
+            (math.isfinite(self.trap_penalty_s) and self.trap_penalty_s >= 0, "trap_penalty_s must be >= 0"),
+            (int(self.alarm_beeps) == self.alarm_beeps and self.alarm_beeps >= 0, "alarm_beeps must be an integer >= 0"),
+            (math.isfinite(self.alarm_interval_s) and self.alarm_interval_s >= 0, "alarm_interval_s must be >= 0"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise InputError("round config", message)
+
+
+@dataclass
+class RoundStats:
+    """Running counts of one round (they become the log's round record)."""
+
+    targets_found: int = 0
+    """Balls reached (by the robot or the human)."""
+    traps: int = 0
+    """Times the robot ended in the trap."""
+    handovers: int = 0
+    """Times control passed from the robot to the human (Space, or an alarm after robot control)."""
+    alarms: int = 0
+    """Alarms raised by the robot (a new wait for one human action); reminders not counted."""
+    alarm_repeats: int = 0
+    """Reminder rings of an alarm still unanswered (`alarm_interval_s`)."""
+    robot_actions: int = 0
+    """Actions the robot took by itself."""
+    human_actions: int = 0
+    """Actions from the keyboard that moved the robot."""
+    ignored_keys: int = 0
+    """Action keys pressed while the human was not in control (no effect)."""
+    response_latency_s: list[float] = field(default_factory=list)
+    """Seconds from each alarm to the human action answering it."""
+    ticks: int = 0
+    """Robot clock ticks so far."""
+    waiting_ticks: int = 0
+    """Ticks the robot idled because the human was in control."""
+    stuck_ticks: int = 0
+    """Ticks the robot spent stuck in the trap."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return asdict(self)
+
+
+class RoundEngine:
+    """One round: robot ticks, respawns, trap penalty, handovers and alarms."""
+
+    def __init__(
+        self,
+        world: World,
+        env: EnvSpec,
+        actions: np.ndarray,
+        controller: HandoverController,
+        config: RoundConfig,
+        rng: np.random.Generator,
+        on_event: Callable[[dict], None] | None = None,
+        optimal: np.ndarray | None = None,
+    ) -> None:
+        self.world = world
+        self.env = env
+        self.actions = np.asarray(actions, dtype=np.int64)
+        if self.actions.shape != (world.n_states,):
+            raise InputError("policy", f"expected {world.n_states} actions (one per state), got shape {self.actions.shape}")
+        self.controller = controller
+        self.config = config
+        self.rng = rng
+        self.on_event = on_event
+        """Called with every event as it happens (the session journal)."""
+        self.on_alarm: Callable[[int], None] | None = None
+        """Called with `alarm_beeps` at every alarm ring (the app's bell + alert)."""
+        self.optimal = None if optimal is None else np.asarray(optimal, dtype=np.int64)
+        """Optional optimal action per state (simulated supervisors, hints)."""
+        self._spawn_states = np.flatnonzero(world.evaluable_mask(env))
+        if self._spawn_states.size == 0:
+            raise InputError("layout", "no evaluable state to spawn the robot in")
+        self._dt = 1.0 / config.action_rate_hz
+        self._reset_clock(0.0)
+        self.started = False
+        """True once `start()` ran."""
+
+    # ---- state --------------------------------------------------------
+
+    def _reset_clock(self, t: float) -> None:
+        self.state = -1
+        """Current state index (-1 before the start)."""
+        self.t = float(t)
+        """Round clock, seconds into the round."""
+        self.finished = False
+        """True after round_end."""
+        self.stuck_until: float | None = None
+        """Round time the trap penalty ends, or None when not stuck."""
+        self.stats = RoundStats()
+        self.events: list[dict] = []
+        self._start_t = float(t)
+        self._tick = 1
+        self._alarm_since: float | None = None
+        self._next_reminder: float | None = None
+        self._control = ROBOT
+        self._new: list[dict] = []
+
+    @property
+    def pose(self) -> tuple[int, int, int]:
+        """(row, col, heading) of the robot."""
+        return self.world.pose(self.state)
+
+    @property
+    def alarm_active(self) -> bool:
+        """A robot-initiated alarm is waiting for the human's action."""
+        return self.controller.alarm_active
+
+    @property
+    def in_control(self) -> str:
+        """`"robot"` or `"human"`."""
+        return self.controller.in_control
+
+    @property
+    def stuck(self) -> bool:
+        """The robot sits in the trap, serving its penalty."""
+        return self.stuck_until is not None
+
+    @property
+    def end_t(self) -> float | None:
+        """Round time of the end, None for an untimed round."""
+        return self._start_t + self.config.duration_s if self.config.duration_s > 0 else None
+
+    @property
+    def remaining_s(self) -> float | None:
+        """Seconds left, None for an untimed round."""
+        end = self.end_t
+        return None if end is None else max(0.0, end - self.t)
+
+    @property
+    def next_tick_t(self) -> float:
+        """Round time of the next robot tick."""
+        return self._start_t + self._tick * self._dt
+
+    @property
+    def alarm_since(self) -> float | None:
+        """Round time the unanswered alarm was raised, or None."""
+        return self._alarm_since
+
+    @property
+    def policy_action(self) -> int:
+        """The policy's action in the current state."""
+        return int(self.actions[self.state])
+
+    @property
+    def optimal_action(self) -> int | None:
+        """An optimal action in the current state, if `optimal` was given."""
+        return None if self.optimal is None else int(self.optimal[self.state])
+
+    # ---- public API ---------------------------------------------------
+
+    def start(self, t: float = 0.0) -> list[dict]:
+        """Begin the round at round time t: random evaluable spawn."""
+        self._reset_clock(t)
+        self.started = True
+        self.controller.reset()
+        self._control = self.controller.in_control
+        self._emit(
+            "round_start",
+            controller=self.controller.describe(),
+            duration_s=self.config.duration_s,
+            action_rate_hz=self.config.action_rate_hz,
+        )
+        self._spawn("start")
+        return self._flush()
+
+    def advance(self, t: float) -> list[dict]:
+        """Move the clock to t, doing everything due on the way."""
+        self._require_started()
+        self._run(float(t))
+        return self._flush()
+
+    def step(self) -> list[dict]:
+        """Exactly one robot tick (and whatever is due before it)."""
+        self._require_started()
+        if not self.finished:
+            self._run(self.next_tick_t)
+        return self._flush()
+
+    def finish(self, t: float | None = None, reason: str = "stopped") -> list[dict]:
+        """End the round now (untimed practice, or the experimenter stops it)."""
+        self._require_started()
+        if t is not None:
+            self._run(float(t))
+        if not self.finished:
+            self._end(reason)
+        return self._flush()
+
+    def human_toggle(self, t: float) -> list[dict]:
+        """Space at round time t."""
+        self._require_started()
+        self._run(float(t))
+        if self.finished:
+            return self._flush()
+        if self.controller.on_toggle():
+            now = self.controller.in_control
+            self._emit("take_control" if now == HUMAN else "return_control", state=self.state)
+            self._track_control(toggled=True)
+            if now == ROBOT:
+                self._check()
+        return self._flush()
+
+    def human_action(self, action: int, t: float) -> list[dict]:
+        """An L/R/F key (0/1/2) at round time t; ignored unless the human is in control."""
+        self._require_started()
+        action = int(action)
+        if action not in (0, 1, 2):
+            raise ValueError(f"action must be 0 (L), 1 (R) or 2 (F), got {action}")
+        self._run(float(t))
+        if self.finished or self.stuck or self.controller.in_control != HUMAN:
+            if not self.finished:
+                self.stats.ignored_keys += 1
+            return self._flush()
+        extra: dict[str, Any] = {}
+        if self._alarm_since is not None:
+            latency = round(self.t - self._alarm_since, 4)
+            self.stats.response_latency_s.append(latency)
+            extra["latency_s"] = latency
+            self._alarm_since = None
+            self._next_reminder = None
+        self.stats.human_actions += 1
+        self._move(action, "human_action", extra)
+        self._run(self.t)  # a zero trap penalty releases at once
+        return self._flush()
+
+    # ---- internals ----------------------------------------------------
+
+    def _require_started(self) -> None:
+        if not self.started:
+            raise RuntimeError("RoundEngine.start() must be called first")
+
+    def _flush(self) -> list[dict]:
+        out, self._new = self._new, []
+        return out
+
+    def _emit(self, kind: str, **fields: Any) -> dict:
+        event = {"t": round(self.t, 4), "type": kind, **fields}
+        self.events.append(event)
+        self._new.append(event)
+        if self.on_event is not None:
+            self.on_event(event)
+        return event
+
+    def _run(self, until: float) -> None:
+        while not self.finished:
+            due = [(self.next_tick_t, 1, "tick")]
+            end = self.end_t
+            if end is not None:
+                due.append((end, 0, "end"))
+            if self.stuck_until is not None:
+                due.append((self.stuck_until, 2, "release"))
+            if self._next_reminder is not None:
+                due.append((self._next_reminder, 3, "remind"))
+            when, _, kind = min(due)
+            if when > until + EPS:
+                break
+            self.t = max(self.t, when)
+            if kind == "end":
+                self._end("time")
+            elif kind == "tick":
+                self._tick += 1
+                self._robot_tick()
+            elif kind == "release":
+                self.stuck_until = None
+                self._spawn("trap")
+            else:
+                self._remind()
+        if not self.finished:
+            self.t = max(self.t, until)
+
+    def _robot_tick(self) -> None:
+        self.stats.ticks += 1
+        if self.stuck:
+            self.stats.stuck_ticks += 1
+            return
+        if self.controller.needs_human(self.state):
+            self.stats.waiting_ticks += 1
+            self._sync_alarm()
+            return
+        self.stats.robot_actions += 1
+        self._move(int(self.actions[self.state]), "robot_action", {})
+
+    def _move(self, action: int, kind: str, extra: dict[str, Any]) -> None:
+        before = self.state
+        after, _, _, outcome = self.world.step(self.env, before, action)
+        self.state = after
+        self._emit(kind, action=ACTIONS[action], state_from=int(before), state_to=int(after), **extra)
+        if kind == "human_action":
+            self.controller.on_human_action(after)
+        if outcome == "goal":
+            self.stats.targets_found += 1
+            self._emit("target_found", state=int(after), by=kind.split("_")[0])
+            self._spawn("target")
+        elif outcome == "trap":
+            self.stats.traps += 1
+            self.stuck_until = self.t + self.config.trap_penalty_s
+            self._emit("trap", state=int(after), stuck_until=round(self.stuck_until, 4), by=kind.split("_")[0])
+            self._track_control()
+        else:
+            self._check()
+
+    def _spawn(self, reason: str) -> None:
+        self.state = int(self._spawn_states[int(self.rng.integers(self._spawn_states.size))])
+        self._emit("spawn", state=self.state, pose=list(self.world.pose(self.state)), reason=reason)
+        self._check()
+
+    def _check(self) -> None:
+        """Ask the controller about the new state; raise or clear the alarm."""
+        if self.stuck or self.finished:
+            return
+        self.controller.needs_human(self.state)
+        self._sync_alarm()
+
+    def _sync_alarm(self) -> None:
+        if self.controller.alarm_active and self._alarm_since is None:
+            self._alarm_since = self.t
+            self.stats.alarms += 1
+            if self.config.alarm_interval_s > 0:
+                self._next_reminder = self.t + self.config.alarm_interval_s
+            self._emit("alarm", state=self.state, beeps=self.config.alarm_beeps, repeat=False)
+            if self.on_alarm is not None:
+                self.on_alarm(self.config.alarm_beeps)
+        self._track_control()
+
+    def _remind(self) -> None:
+        if self._alarm_since is None or not self.controller.alarm_active:
+            self._next_reminder = None
+            return
+        self.stats.alarm_repeats += 1
+        self._next_reminder = self.t + self.config.alarm_interval_s
+        self._emit("alarm", state=self.state, beeps=self.config.alarm_beeps, repeat=True)
+        if self.on_alarm is not None:
+            self.on_alarm(self.config.alarm_beeps)
+
+    def _track_control(self, toggled: bool = False) -> None:
+        now = self.controller.in_control
+        if now == self._control:
+            return
+        if now == HUMAN:
+            self.stats.handovers += 1
+        elif not toggled:
+            self._emit("resume", state=self.state)  # robot goes on by itself after the re-check
+        self._control = now
+
+    def _end(self, reason: str) -> None:
+        end = self.end_t
+        if reason == "time" and end is not None:
+            self.t = end
+        self.finished = True
+        s = self.stats
+        self._emit(
+            "round_end",
+            reason=reason,
+            targets_found=s.targets_found,
+            traps=s.traps,
+            handovers=s.handovers,
+            alarms=s.alarms,
+            robot_actions=s.robot_actions,
+            human_actions=s.human_actions,
+            alarm_pending=self._alarm_since is not None,
+        )

@@ -1,0 +1,704 @@
+"""Crash-safe session logs of a study (issue 3, "Session log").
+
+Two files per participant in the sessions folder:
+
+* ``P07.jsonl``, the journal: one JSON object a line, appended as things
+  happen and flushed at once (so a killed process loses nothing the OS has
+  seen), fsync'd at least once a second by a background syncer and at every
+  round end, survey and close (so a power cut loses at most the last second).
+* ``P07.json``, the session record of the schema below, rewritten
+  atomically (temporary file, fsync, ``os.replace``) at creation, after every
+  round and survey, and at close.
+
+``SessionLog.resume`` rebuilds the record from the journal and continues at
+the next round boundary: completed rounds are kept, a partly played round is
+marked aborted in the journal and played again. ``validate_session`` checks a
+record (the analysis uses it too).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from . import __version__
+from .errors import InputError
+from .study import CONDITIONS, check_participant
+from .surveys import TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
+
+SCHEMA = 1
+"""Version of the session record; a reader refuses newer ones."""
+SYNC_INTERVAL_S = 1.0
+"""Longest time a journal line waits for its fsync."""
+MAX_JSON_BYTES = 64 << 20
+
+ROUND_COUNT_KEYS = ("targets_found", "traps", "matches", "handovers", "alarms", "robot_actions", "human_actions")
+ROUND_KEYS = ("index", "condition", "controller", "duration_s", *ROUND_COUNT_KEYS, "response_latency_s", "tlx", "sus", "events")
+TOP_KEYS = (
+    "schema", "participant", "pilot", "complete", "started_at", "finished_at", "app_version", "config",
+    "layout", "policy", "condition_order", "rounds", "final_survey",
+)
+
+
+def now_iso() -> str:
+    """Current UTC time, ISO-8601 to the second."""
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _json_default(obj: Any) -> Any:
+    # numpy scalars and arrays sneak into events; store them as plain numbers.
+    for attr in ("item", "tolist"):
+        if hasattr(obj, attr):
+            return getattr(obj, attr)()
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default, ensure_ascii=False)
+
+
+def session_paths(sessions_dir: str | Path, participant: str) -> tuple[Path, Path]:
+    """(journal, record) paths of a participant."""
+    check_participant(participant)
+    d = Path(sessions_dir)
+    return d / f"{participant}.jsonl", d / f"{participant}.json"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to path so that a reader sees the old file or the new one, never half."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=1, allow_nan=False, default=_json_default, ensure_ascii=False)
+        fh.write("\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems cannot sync a directory; the rename still happened
+    finally:
+        os.close(fd)
+
+
+# ---- journal reading ----------------------------------------------------
+
+def read_journal(path: str | Path) -> tuple[list[dict], int]:
+    """Parse a journal: (lines, torn_bytes).
+
+    A last line cut short by a crash (no newline, or not valid JSON) is
+    dropped and its size returned as torn_bytes; a bad line before the last
+    is an InputError naming the line.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    out: list[dict] = []
+    pieces = raw.split(b"\n")
+    tail = pieces.pop()  # after the last newline: b"" unless the last write was torn
+    torn = len(tail)
+    for number, piece in enumerate(pieces, 1):
+        if not piece.strip():
+            continue
+        try:
+            obj = json.loads(piece.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            if number == len(pieces) and not tail:
+                torn = len(piece) + 1  # a torn line that still got its newline: cannot be, but tolerate
+                break
+            raise InputError(path, "journal line is not valid JSON", number) from None
+        if not isinstance(obj, dict) or "kind" not in obj:
+            raise InputError(path, "journal line is not a journal entry (no 'kind')", number)
+        out.append(obj)
+    return out, torn
+
+
+def _empty_record() -> dict[str, Any]:
+    return {key: None for key in TOP_KEYS}
+
+
+def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dict, dict | None, bool]:
+    """Replay journal entries: (record, round in progress or None, closed)."""
+    if not lines or lines[0].get("kind") != "header":
+        raise InputError(source, "journal does not start with a session header", 1)
+    head = lines[0]
+    if int(head.get("schema", 0)) > SCHEMA:
+        raise InputError(source, f"written by a newer version (schema {head.get('schema')}, this one reads {SCHEMA})", 1)
+    data = _empty_record()
+    for key in TOP_KEYS:
+        if key in head:
+            data[key] = head[key]
+    data["schema"] = SCHEMA
+    data["complete"] = False
+    data["finished_at"] = None
+    data["rounds"] = []
+    rounds: dict[int, dict] = {}
+    current: dict | None = None
+    closed = False
+    for number, entry in enumerate(lines[1:], 2):
+        kind = entry.get("kind")
+        closed = closed and kind == "close"  # anything after a close reopened it (resume)
+        if kind == "round_start":
+            current = {
+                "index": int(entry["index"]),
+                "condition": entry["condition"],
+                "controller": entry["controller"],
+                "events": [],
+            }
+        elif kind == "event":
+            if current is not None and entry.get("round") == current["index"]:
+                current["events"].append(entry["event"])
+        elif kind == "round_end":
+            if current is None or current["index"] != entry.get("index"):
+                raise InputError(source, "round_end without its round_start", number)
+            record = {k: current[k] for k in ("index", "condition", "controller")}
+            record.update(entry["record"])
+            record["tlx"], record["sus"] = None, None
+            record["events"] = current["events"]
+            rounds[record["index"]] = {k: record.get(k) for k in ROUND_KEYS}
+            current = None
+        elif kind == "round_aborted":
+            current = None
+        elif kind == "surveys":
+            index = int(entry["index"])
+            if index not in rounds:
+                raise InputError(source, f"surveys for round {index}, which has not ended", number)
+            rounds[index]["tlx"], rounds[index]["sus"] = entry["tlx"], entry["sus"]
+        elif kind == "final_survey":
+            data["final_survey"] = entry["answers"]
+        elif kind == "close":
+            closed = True
+            data["complete"] = bool(entry.get("complete"))
+            data["finished_at"] = entry.get("finished_at")
+    data["rounds"] = [rounds[i] for i in sorted(rounds)]
+    return data, current, closed
+
+
+# ---- writing ------------------------------------------------------------
+
+class SessionLog:
+    """The journal and the record of one participant's session.
+
+    Use ``create`` for a new session and ``resume`` to continue one. The
+    app calls ``start_round``, passes every event of the round engine and
+    the card game to ``event`` (it is a valid ``on_event`` hook), then
+    ``end_round``, ``record_surveys``, finally ``record_final_survey`` and
+    ``close``. ``pending`` says what comes next.
+    """
+
+    def __init__(self, journal: Path, record: Path, data: dict, *, durable: bool = True,
+                 sync_interval_s: float = SYNC_INTERVAL_S, on_sync: Callable[[int], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        # Use create() or resume(); this only opens the journal for appending.
+        self.journal_path = journal
+        """The JSONL journal."""
+        self.json_path = record
+        """The final JSON record."""
+        self.data = data
+        """The session record as it stands (the schema of the final JSON)."""
+        self.participant: str = data["participant"]
+        self.durable = durable
+        """fsync the journal (False for fast simulated sessions: flush only)."""
+        self.sync_interval_s = sync_interval_s
+        self.on_sync = on_sync
+        """Called with the number of journal lines known to be on disk after every fsync."""
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._fh = open(journal, "a", encoding="utf-8")
+        self._lines_written = 0
+        self._lines_synced = 0
+        self._last_sync = clock()
+        self._current: dict | None = None
+        self._closed = False
+        self._stop = threading.Event()
+        self._syncer: threading.Thread | None = None
+        if durable and sync_interval_s > 0:
+            self._syncer = threading.Thread(target=self._sync_loop, name=f"journal-sync-{self.participant}", daemon=True)
+            self._syncer.start()
+
+    # ---- construction -----------------------------------------------
+
+    @classmethod
+    def create(
+        cls,
+        sessions_dir: str | Path,
+        participant: str,
+        config: Any,
+        layout: Any,
+        policy_info: Mapping[str, Any],
+        condition_order: Sequence[str],
+        pilot: bool = False,
+        **options: Any,
+    ) -> "SessionLog":
+        """Start a new session; InputError if the participant already has one.
+
+        `config` is a StudyConfig or its dict, `layout` a Layout or a dict with
+        name/map/start_heading, `policy_info` {sha256, seed, episodes}.
+        Options: durable, sync_interval_s, on_sync, clock.
+        """
+        journal, record = session_paths(sessions_dir, participant)
+        order = list(condition_order)
+        if sorted(order) != sorted(CONDITIONS):
+            raise InputError("condition order", f"must be a permutation of {', '.join(CONDITIONS)}, got {order!r}")
+        folder = Path(sessions_dir)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(folder, f"cannot create the sessions folder ({exc.strerror or exc})") from None
+        for existing in (journal, record):
+            if existing.exists():
+                raise InputError(existing, f"session {participant} already exists; use --resume {participant} or another id")
+        data = _empty_record()
+        data.update(
+            schema=SCHEMA,
+            participant=participant,
+            pilot=bool(pilot),
+            complete=False,
+            started_at=now_iso(),
+            finished_at=None,
+            app_version=__version__,
+            config=config.to_dict() if hasattr(config, "to_dict") else dict(config),
+            layout=_layout_info(layout),
+            policy={k: policy_info.get(k) for k in ("sha256", "seed", "episodes")},
+            condition_order=order,
+            rounds=[],
+            final_survey=None,
+        )
+        try:
+            # O_EXCL: two processes starting the same participant cannot both win.
+            fd = os.open(journal, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            raise InputError(journal, f"session {participant} already exists; use --resume {participant}") from None
+        except OSError as exc:
+            raise InputError(journal, f"cannot create ({exc.strerror or exc})") from None
+        os.close(fd)
+        log = cls(journal, record, data, **options)
+        header = {"kind": "header", **{k: data[k] for k in TOP_KEYS if k not in ("rounds", "final_survey", "complete", "finished_at")}}
+        log._append(header, sync=True)
+        log._write_record()
+        return log
+
+    @classmethod
+    def resume(cls, sessions_dir: str | Path, participant: str, **options: Any) -> "SessionLog":
+        """Continue a session at the next round boundary.
+
+        Completed rounds (and their surveys) are kept; a round cut short is
+        recorded as aborted in the journal and is played again.
+        """
+        journal, record = session_paths(sessions_dir, participant)
+        if not journal.exists():
+            hint = " (only the JSON record exists; it cannot be resumed)" if record.exists() else ""
+            raise InputError(journal, f"no session {participant} to resume{hint}")
+        lines, torn = read_journal(journal)
+        data, in_progress, closed = rebuild_from_journal(lines, journal)
+        if closed and data["complete"]:
+            raise InputError(journal, f"session {participant} is already complete")
+        if torn:
+            # Appending after a torn line would glue the next entry onto it.
+            with open(journal, "rb+") as fh:
+                fh.truncate(journal.stat().st_size - torn)
+        log = cls(journal, record, data, **options)
+        if in_progress is not None:
+            log._append({
+                "kind": "round_aborted",
+                "index": in_progress["index"],
+                "reason": "interrupted mid-round; replayed after resume",
+                "events_logged": len(in_progress["events"]),
+                "at": now_iso(),
+            })
+        log._append({"kind": "resume", "at": now_iso(), "torn_bytes_dropped": torn, "next": list(log.pending)}, sync=True)
+        log._write_record()
+        return log
+
+    # ---- where the session stands -------------------------------------
+
+    @property
+    def condition_order(self) -> list[str]:
+        """The two conditions in playing order."""
+        return list(self.data["condition_order"])
+
+    @property
+    def pending(self) -> tuple:
+        """What comes next: ("round", i), ("surveys", i), ("final_survey",) or ("done",)."""
+        by_index = {r["index"]: r for r in self.data["rounds"]}
+        for i in range(len(self.data["condition_order"])):
+            r = by_index.get(i)
+            if r is None:
+                return ("round", i)
+            if r["tlx"] is None or r["sus"] is None:
+                return ("surveys", i)
+        if self.data["final_survey"] is None:
+            return ("final_survey",)
+        return ("done",)
+
+    @property
+    def next_round(self) -> int | None:
+        """Index of the next round to play, None when all are played."""
+        step = self.pending
+        return step[1] if step[0] == "round" else None
+
+    @property
+    def round_in_progress(self) -> int | None:
+        """Index of the round being played, if any."""
+        return None if self._current is None else self._current["index"]
+
+    @property
+    def lines_synced(self) -> int:
+        """Journal lines known to be on disk (fsync'd)."""
+        return self._lines_synced
+
+    # ---- recording ----------------------------------------------------
+
+    def start_round(self, index: int, condition: str | None = None, controller: Any = None) -> None:
+        """Begin round `index` (must be the next one); controller: its describe() or the controller."""
+        self._check_open()
+        if self._current is not None:
+            raise RuntimeError(f"round {self._current['index']} is still in progress")
+        if index != self.next_round:
+            raise RuntimeError(f"round {index} cannot start now; next step is {self.pending}")
+        expected = self.data["condition_order"][index]
+        condition = condition or expected
+        if condition != expected:
+            raise RuntimeError(f"round {index} is the {expected!r} condition, not {condition!r}")
+        desc = controller.describe() if hasattr(controller, "describe") else dict(controller or {"name": condition})
+        self._current = {"index": index, "condition": condition, "controller": desc, "events": []}
+        self._append({"kind": "round_start", "index": index, "condition": condition, "controller": desc, "at": now_iso()}, sync=True)
+
+    def event(self, event: Mapping[str, Any]) -> None:
+        """Journal one event of the round in progress (also usable as an on_event hook)."""
+        self._check_open()
+        ev = dict(event)
+        index = None if self._current is None else self._current["index"]
+        if self._current is not None:
+            self._current["events"].append(ev)
+        self._append({"kind": "event", "round": index, "event": ev})
+
+    __call__ = event
+
+    def note(self, kind: str, **fields: Any) -> None:
+        """Journal a free entry (practice done, screen changes); not part of the record."""
+        self._check_open()
+        if kind in ("header", "round_start", "event", "round_end", "round_aborted", "surveys", "final_survey", "close", "resume"):
+            raise ValueError(f"{kind!r} is a reserved journal kind")
+        self._append({"kind": kind, "at": now_iso(), **fields})
+
+    def end_round(self, stats: Any, matches: int, duration_s: float | None = None) -> dict:
+        """Close the round in progress with its RoundStats (or dict) and card matches."""
+        self._check_open()
+        if self._current is None:
+            raise RuntimeError("no round in progress")
+        s = stats.to_dict() if hasattr(stats, "to_dict") else dict(stats)
+        if duration_s is None:
+            duration_s = float(self.data["config"].get("round_s", 0.0)) if isinstance(self.data["config"], dict) else 0.0
+        counts = {
+            "duration_s": float(duration_s),
+            "targets_found": int(s["targets_found"]),
+            "traps": int(s["traps"]),
+            "matches": int(matches),
+            "handovers": int(s["handovers"]),
+            "alarms": int(s["alarms"]),
+            "robot_actions": int(s["robot_actions"]),
+            "human_actions": int(s["human_actions"]),
+            "response_latency_s": [float(x) for x in s["response_latency_s"]],
+        }
+        cur = self._current
+        record = {"index": cur["index"], "condition": cur["condition"], "controller": cur["controller"], **counts,
+                  "tlx": None, "sus": None, "events": cur["events"]}
+        record = {k: record[k] for k in ROUND_KEYS}
+        self._append({"kind": "round_end", "index": cur["index"], "record": counts, "at": now_iso()}, sync=True)
+        self.data["rounds"] = sorted([*self.data["rounds"], record], key=lambda r: r["index"])
+        self._current = None
+        self._write_record()
+        return record
+
+    def abort_round(self, reason: str = "aborted") -> None:
+        """Give up the round in progress (Ctrl+C, closed terminal); it is replayed on resume."""
+        self._check_open()
+        if self._current is None:
+            return
+        self._append({"kind": "round_aborted", "index": self._current["index"], "reason": reason,
+                      "events_logged": len(self._current["events"]), "at": now_iso()}, sync=True)
+        self._current = None
+
+    def record_surveys(self, index: int, tlx: Mapping[str, Any], sus: Sequence[Any] | Mapping[str, Any]) -> None:
+        """NASA-TLX answers (six scales) and SUS answers (ten items) after round `index`; scored here."""
+        self._check_open()
+        rounds = {r["index"]: r for r in self.data["rounds"]}
+        if index not in rounds:
+            raise RuntimeError(f"round {index} has not been played")
+        tlx_rec = tlx_record(tlx)
+        sus_rec = sus_record(sus["items"] if isinstance(sus, Mapping) else sus)
+        self._append({"kind": "surveys", "index": index, "tlx": tlx_rec, "sus": sus_rec, "at": now_iso()}, sync=True)
+        rounds[index]["tlx"], rounds[index]["sus"] = tlx_rec, sus_rec
+        self._write_record()
+
+    def record_final_survey(self, answers: Mapping[str, Any]) -> None:
+        """The final questions (validated)."""
+        self._check_open()
+        clean = validate_final_survey(answers)
+        self._append({"kind": "final_survey", "answers": clean, "at": now_iso()}, sync=True)
+        self.data["final_survey"] = clean
+        self._write_record()
+
+    def close(self) -> Path:
+        """Abort a round in progress, mark the session complete if it is, write the record; idempotent."""
+        if self._closed:
+            return self.json_path
+        if self._current is not None:
+            self.abort_round("session closed mid-round")
+        complete = self.pending == ("done",)
+        self.data["complete"] = complete
+        self.data["finished_at"] = now_iso() if complete else None
+        self._append({"kind": "close", "complete": complete, "finished_at": self.data["finished_at"], "at": now_iso()}, sync=True)
+        self._stop.set()
+        if self._syncer is not None:
+            self._syncer.join(timeout=2.0)
+        with self._lock:
+            self._closed = True
+            self._fh.close()
+        self._write_record()
+        return self.json_path
+
+    def __enter__(self) -> "SessionLog":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # ---- durability ---------------------------------------------------
+
+    def sync(self) -> None:
+        """fsync the journal now (if anything is unsynced)."""
+        with self._lock:
+            if self._closed or self._lines_synced == self._lines_written:
+                return
+            self._fh.flush()
+            if self.durable:
+                os.fsync(self._fh.fileno())
+            self._lines_synced = self._lines_written
+            self._last_sync = self._clock()
+            count = self._lines_synced
+        if self.on_sync is not None:
+            self.on_sync(count)
+
+    def _sync_loop(self) -> None:
+        while not self._stop.wait(self.sync_interval_s / 2):
+            try:
+                self.sync()
+            except (OSError, ValueError):
+                return  # file closed under us: close() syncs itself
+
+    def _append(self, entry: dict, sync: bool = False) -> None:
+        line = _dumps(entry) + "\n"
+        with self._lock:
+            self._fh.write(line)
+            self._fh.flush()  # into the OS at once: a killed process loses nothing
+            self._lines_written += 1
+            due = self._clock() - self._last_sync >= self.sync_interval_s
+        if sync or due:
+            self.sync()
+
+    def _write_record(self) -> None:
+        write_json_atomic(self.json_path, self.data)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the session log is closed")
+
+
+def _layout_info(layout: Any) -> dict[str, Any]:
+    if isinstance(layout, Mapping):
+        d = layout
+    elif hasattr(layout, "to_dict"):
+        d = layout.to_dict()
+    else:
+        raise TypeError("layout must be a Layout or a mapping")
+    return {"name": d["name"], "map": d["map"], "start_heading": d["start_heading"]}
+
+
+# ---- reading and validation ---------------------------------------------
+
+def load_session(path: str | Path) -> dict:
+    """Read and validate a session record (`P07.json`), or InputError."""
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise InputError(path, "file is larger than 64 MiB; not a session log")
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text file (invalid UTF-8)") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(path, f"not valid JSON ({exc.msg})", exc.lineno) from None
+    validate_session(data, path)
+    return data
+
+
+def recover_session(journal: str | Path) -> dict:
+    """The session record rebuilt from a journal (for a crashed session whose JSON is stale)."""
+    lines, _ = read_journal(journal)
+    data, _, _ = rebuild_from_journal(lines, journal)
+    validate_session(data, journal)
+    return data
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def validate_session(data: Any, source: str | Path | None = None) -> None:
+    """Raise InputError (one line, naming the field) unless `data` is a valid session record."""
+    src = source or "session"
+
+    def fail(where: str, message: str) -> None:
+        raise InputError(src, f"{where}: {message}")
+
+    if not isinstance(data, dict):
+        raise InputError(src, f"a session log must be a JSON object, got {type(data).__name__}")
+    if not _is_int(data.get("schema")):
+        fail("schema", f"expected an integer, got {data.get('schema')!r}")
+    if data["schema"] > SCHEMA:
+        fail("schema", f"written by a newer version (schema {data['schema']}, this one reads {SCHEMA})")
+    if data["schema"] < 1:
+        fail("schema", f"unknown schema {data['schema']}")
+    missing = [k for k in TOP_KEYS if k not in data]
+    if missing:
+        fail(missing[0], "missing")
+    if not isinstance(data["participant"], str) or not data["participant"]:
+        fail("participant", f"expected a non-empty string, got {data['participant']!r}")
+    for key in ("pilot", "complete"):
+        if not isinstance(data[key], bool):
+            fail(key, f"expected true or false, got {data[key]!r}")
+    for key in ("started_at", "finished_at"):
+        v = data[key]
+        if v is None and key == "finished_at":
+            continue
+        try:
+            datetime.fromisoformat(v)
+        except (TypeError, ValueError):
+            fail(key, f"expected an ISO-8601 time, got {v!r}")
+    if not isinstance(data["app_version"], str):
+        fail("app_version", f"expected a string, got {data['app_version']!r}")
+    if not isinstance(data["config"], dict):
+        fail("config", "expected an object")
+    lay = data["layout"]
+    if not isinstance(lay, dict):
+        fail("layout", "expected an object with name, map and start_heading")
+    for key in ("name", "map", "start_heading"):
+        if not isinstance(lay.get(key), str):
+            fail(f"layout.{key}", f"expected a string, got {lay.get(key)!r}")
+    pol = data["policy"]
+    if not isinstance(pol, dict):
+        fail("policy", "expected an object with sha256, seed and episodes")
+    if pol.get("sha256") is not None and not isinstance(pol.get("sha256"), str):
+        fail("policy.sha256", f"expected a string, got {pol.get('sha256')!r}")
+    for key in ("seed", "episodes"):
+        if pol.get(key) is not None and not _is_int(pol.get(key)):
+            fail(f"policy.{key}", f"expected an integer, got {pol.get(key)!r}")
+    order = data["condition_order"]
+    if not isinstance(order, list) or sorted(map(str, order)) != sorted(CONDITIONS) or len(order) != 2:
+        fail("condition_order", f"expected [\"robot\", \"human\"] in either order, got {order!r}")
+    rounds = data["rounds"]
+    if not isinstance(rounds, list):
+        fail("rounds", "expected a list")
+    if len(rounds) > len(order):
+        fail("rounds", f"{len(rounds)} rounds for {len(order)} conditions")
+    for i, r in enumerate(rounds):
+        _validate_round(r, i, order, fail)
+    fs = data["final_survey"]
+    if fs is not None:
+        try:
+            validate_final_survey(fs)
+        except SurveyError as exc:
+            fail("final_survey", exc.message.removeprefix("final survey: "))
+    if data["complete"]:
+        if len(rounds) != len(order):
+            fail("rounds", f"a complete session has {len(order)} rounds, this one {len(rounds)}")
+        for i, r in enumerate(rounds):
+            for key in ("tlx", "sus"):
+                if r[key] is None:
+                    fail(f"rounds[{i}].{key}", "missing in a complete session")
+        if fs is None:
+            fail("final_survey", "missing in a complete session")
+        if data["finished_at"] is None:
+            fail("finished_at", "missing in a complete session")
+
+
+def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None]) -> None:
+    at = f"rounds[{i}]"
+    if not isinstance(r, dict):
+        fail(at, "expected an object")
+    missing = [k for k in ROUND_KEYS if k not in r]
+    if missing:
+        fail(f"{at}.{missing[0]}", "missing")
+    if r["index"] != i:
+        fail(f"{at}.index", f"expected {i}, got {r['index']!r}")
+    if r["condition"] != order[i]:
+        fail(f"{at}.condition", f"expected {order[i]!r} (condition_order), got {r['condition']!r}")
+    if not isinstance(r["controller"], dict) or not isinstance(r["controller"].get("name"), str):
+        fail(f"{at}.controller", "expected an object with a name")
+    if not _is_num(r["duration_s"]) or r["duration_s"] < 0:
+        fail(f"{at}.duration_s", f"expected a number >= 0, got {r['duration_s']!r}")
+    for key in ROUND_COUNT_KEYS:
+        if not _is_int(r[key]) or r[key] < 0:
+            fail(f"{at}.{key}", f"expected an integer >= 0, got {r[key]!r}")
+    lat = r["response_latency_s"]
+    if not isinstance(lat, list):
+        fail(f"{at}.response_latency_s", "expected a list of seconds")
+    for j, v in enumerate(lat):
+        if not _is_num(v) or v < 0:
+            fail(f"{at}.response_latency_s[{j}]", f"expected seconds >= 0, got {v!r}")
+    tlx = r["tlx"]
+    if tlx is not None:
+        if not isinstance(tlx, dict):
+            fail(f"{at}.tlx", "expected an object")
+        for key in (*TLX_SCALES, "score"):
+            v = tlx.get(key)
+            if not _is_num(v) or not 0 <= v <= 100:
+                fail(f"{at}.tlx.{key}", f"expected a number 0-100, got {v!r}")
+        mean = sum(tlx[k] for k in TLX_SCALES) / len(TLX_SCALES)
+        if abs(mean - tlx["score"]) > 1e-6:
+            fail(f"{at}.tlx.score", f"{tlx['score']!r} is not the mean of the six scales ({mean:g})")
+    sus = r["sus"]
+    if sus is not None:
+        if not isinstance(sus, dict) or not isinstance(sus.get("items"), list) or len(sus["items"]) != 10:
+            fail(f"{at}.sus.items", "expected 10 answers")
+        for j, v in enumerate(sus["items"]):
+            if not _is_int(v) or not 1 <= v <= 5:
+                fail(f"{at}.sus.items[{j}]", f"expected an integer 1-5, got {v!r}")
+        expect = sus_record(sus["items"])["score"]
+        if not _is_num(sus.get("score")) or abs(sus["score"] - expect) > 1e-6:
+            fail(f"{at}.sus.score", f"expected {expect:g} for these items, got {sus.get('score')!r}")
+    events = r["events"]
+    if not isinstance(events, list):
+        fail(f"{at}.events", "expected a list")
+    for j, e in enumerate(events):
+        if not isinstance(e, dict) or not _is_num(e.get("t")) or not isinstance(e.get("type"), str):
+            fail(f"{at}.events[{j}]", "expected an object with a number 't' and a string 'type'")
