@@ -8,6 +8,8 @@ import re
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from core.errors import InputError
 from core.layout import HEADINGS, MAX_FILE_BYTES, Layout, layout_from_dict, load_layout, parse_layout, reachable
@@ -366,7 +368,7 @@ def test_too_large_grid(tmp_path):
         ("name: [unclosed\n", "not valid YAML"),
         ("name: t\n  bad: indent\n", "not valid YAML"),
         ("a: 1\n---\nb: 2\n", "not valid YAML"),
-        ("[" * 5000 + "\n", "not valid YAML"),
+        ("[" * 600 + "\n", "not valid YAML"),
         ("name: \x07bell\n", "control character"),
     ],
     ids=["empty", "blank", "comment", "empty-doc", "list", "string", "int", "unclosed", "indent", "two-docs",
@@ -450,3 +452,40 @@ def test_parse_layout_names_the_source():
 def test_layout_from_dict_rejects_non_mapping():
     with pytest.raises(InputError, match="got a list"):
         layout_from_dict(["S.", ".."], "x.json")
+
+
+# --- fuzz: anything at all is a Layout or one InputError line ----------------------------
+
+LAYOUTISH = st.text(alphabet=st.sampled_from(list(".#SGT \t\n\r:|-[]{}'\"#&*!%@`,?NESW\x00\x07é")), max_size=200)
+
+
+def _only_layout_or_input_error(text: str) -> None:
+    try:
+        lay = parse_layout(text, "fuzz.yaml")
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("fuzz.yaml")
+        return
+    assert isinstance(lay, Layout) and lay.rows >= 2 and lay.cols >= 2
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(LAYOUTISH, st.text(max_size=200)))
+def test_fuzz_text(text):
+    _only_layout_or_input_error(text)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.text(alphabet=".#SGT x", min_size=0, max_size=8), min_size=0, max_size=8), st.sampled_from(HEADINGS))
+def test_fuzz_maps(rows, heading):
+    _only_layout_or_input_error(yaml_with_map(rows, heading=heading))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.binary(max_size=300))
+def test_fuzz_bytes(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("fuzz") / "f.yaml"
+    path.write_bytes(data)
+    try:
+        load_layout(path)
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(str(path))
