@@ -23,7 +23,7 @@ class TrainConfig:
 
     start: str = "random"
     """Where training episodes start: `random` (a random evaluable state) or `fixed` (the layout's start)."""
-    alpha: float = 0.01
+    alpha: float = 0.0085
     """Learning rate."""
     gamma: float = 0.95
     """Discount factor."""

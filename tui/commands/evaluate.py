@@ -1,14 +1,110 @@
-"""`handover evaluate` (placeholder until its issue lands)."""
+"""`handover evaluate`: the paper's simulation evaluation (Section III) with Fig. 5 beside ours."""
 
 from __future__ import annotations
 
+from ._common import add_layout_arg, add_settings_args, layout_from_args, progress_bar, settings_from_args
+
 
 def register(sub) -> None:
-    p = sub.add_parser("evaluate", help="(not yet available)")
+    p = sub.add_parser(
+        "evaluate",
+        help="train policies over random environments and score the four handover triggers (paper Fig. 5)",
+        description="Train --envs environments (random goal and trap) for --episodes episodes each, then score "
+        "the handover trigger of each confidence metric against the accuracy oracle.",
+    )
+    add_layout_arg(p)
+    p.add_argument("--envs", type=int, default=None, help="environments (default 200)")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes per environment (default 9000)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random draw (default 0)")
+    p.add_argument("--out", metavar="FILE", help="write the results JSON here")
+    p.add_argument("--plot", metavar="PNG", help="write a Fig. 5-style bar chart here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_settings_args(p)
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from core.errors import InputError
+    import json
+    from pathlib import Path
 
-    raise InputError("evaluate", "this command is not available yet")
+    from core.errors import InputError
+    from core.evaluate import run_evaluation
+
+    settings = settings_from_args(args, **{"evaluate.envs": args.envs, "train.episodes": args.episodes,
+                                           "evaluate.seed": args.seed})
+    layout = layout_from_args(args)
+    for target in (args.out, args.plot):
+        if target and not Path(target).resolve().parent.is_dir():
+            raise InputError(target, "folder does not exist")
+    with progress_bar("training") as update:
+        def progress(stage, done, total):
+            update(done, total, "training" if stage == "train" else "evaluating")
+
+        results = run_evaluation(layout, settings, progress)
+    print_results(results)
+    if args.out:
+        _write_json(Path(args.out), results)
+        print(f"results written to {args.out}")
+    if args.plot:
+        from core.figures_sim import plot_fig5
+
+        plot_fig5(results, args.plot)
+        print(f"figure written to {args.plot}")
+    return 0
+
+
+def _write_json(path, results) -> None:
+    import json
+    import os
+
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(results, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+SHORT = {"count": "count", "choice_difficulty": "CD", "gaussian_choice_difficulty": "Gauss. CD", "hucb": "HUCB"}
+
+
+def print_results(results: dict) -> None:
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    cfg = results["config"]
+    console = Console()
+    console.print(
+        f"[bold]{results['layout']}[/]: {cfg['envs']} environments x {cfg['episodes']} episodes, seed {cfg['seed']}, "
+        f"train.start={cfg['train']['start']}, alpha={cfg['train']['alpha']}, hucb.score={cfg['hucb']['score']}"
+    )
+    console.print(
+        f"mean policy accuracy {_pct(results['policy_accuracy'])}% (paper {_pct(results['paper']['policy_accuracy'])}%), "
+        f"{results['training_steps']:,} training steps in {results['train_seconds']:.1f} s, "
+        f"wall {results['wall_seconds']:.1f} s"
+    )
+    table = Table(title="Trigger correctness, % (mean over environments; pooled: all states together)",
+                  box=box.SIMPLE_HEAD, pad_edge=False)
+    for col in ("metric", "TNR", "TPR", "prec", "F1", "AUROC", "auto", "pooled TNR", "F1"):
+        table.add_column(col, justify="left" if col == "metric" else "right", no_wrap=True)
+    paper = results["paper"]["metrics"]
+    for name in results["ranking_tnr"]:
+        m = results["metrics"][name]
+        table.add_row(SHORT.get(name, name), _pct(m["tnr"]), _pct(m["tpr"]), _pct(m["precision"]), _pct(m["f1"]),
+                      _pct(m["auroc"]), _pct(m["autonomy"]), _pct(m["pooled"]["tnr"]), _pct(m["pooled"]["f1"]))
+        p = paper.get(name, {})
+        if p:
+            auto = results["paper"]["autonomy"] if name == "hucb" else None
+            table.add_row("[dim]  paper[/]", *(f"[dim]{_pct(p.get(k))}[/]" for k in ("tnr", "tpr")), "",
+                          f"[dim]{_pct(p.get('f1'))}[/]", "", f"[dim]{_pct(auto)}[/]", "", "")
+    console.print(table)
+    order = " > ".join(SHORT[n] for n in results["ranking_tnr"])
+    paper_order = " > ".join(SHORT[n] for n in results["paper"]["ranking_tnr"])
+    verdict = "matches" if results["ranking_tnr"] == results["paper"]["ranking_tnr"] else "differs from"
+    console.print(f"TNR ranking: {order} ({verdict} the paper's {paper_order})")
+    skipped = {n: m["envs_without_inaccurate"] for n, m in results["metrics"].items() if m["envs_without_inaccurate"]}
+    if skipped:
+        console.print("environments without an inaccurate state (left out of the TNR mean): "
+                      f"{next(iter(skipped.values()))}")

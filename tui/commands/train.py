@@ -1,14 +1,46 @@
-"""`handover train` (placeholder until its issue lands)."""
+"""`handover train`: train one environment and save its policy and confidence maps."""
 
 from __future__ import annotations
 
+from ._common import add_layout_arg, add_settings_args, layout_from_args, progress_bar, settings_from_args
+
 
 def register(sub) -> None:
-    p = sub.add_parser("train", help="(not yet available)")
+    p = sub.add_parser(
+        "train",
+        help="train one environment and save Q, the policy and the four confidence maps (.npz)",
+        description="Train one environment of the layout (goal and trap drawn from --seed unless the layout fixes "
+        "them) and save Q, the greedy policy, the four confidence maps, accuracy and optimal actions, with the "
+        "layout, goal, trap and settings they came from. `handover demo --policy FILE` loads it.",
+    )
+    add_layout_arg(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the goal/trap draw and of training (default 0)")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes (default 9000)")
+    p.add_argument("--out", metavar="FILE", required=True, help="policy file to write (.npz)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_settings_args(p)
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from core.errors import InputError
+    from pathlib import Path
 
-    raise InputError("train", "this command is not available yet")
+    from core.errors import InputError
+    from core.layout import HEADINGS
+    from core.policyfile import save_policy, train_policy
+
+    settings = settings_from_args(args, **{"train.episodes": args.episodes})
+    layout = layout_from_args(args)
+    out = Path(args.out)
+    if not out.resolve().parent.is_dir():
+        raise InputError(out, "folder does not exist")
+    with progress_bar("training", not args.quiet) as update:
+        policy = train_policy(layout, args.seed, settings, progress=update)
+    save_policy(policy, out)
+    flagged = policy.unconfident("hucb", settings.handover.fraction)
+    print(f"{out}: layout {layout.name} ({layout.rows}x{layout.cols}, start {layout.start} "
+          f"{HEADINGS[layout.start_heading]}), goal {policy.env.goal}, trap {policy.env.trap}, seed {args.seed}, "
+          f"{settings.train.episodes} episodes")
+    print(f"accuracy {100 * policy.accuracy:.1f}% of {int(policy.evaluable.sum())} evaluable states; "
+          f"HUCB flags {int(flagged.sum())} states at fraction {settings.handover.fraction}; sha256 {policy.sha256[:16]}")
+    return 0

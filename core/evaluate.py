@@ -1,0 +1,273 @@
+"""The paper's simulation evaluation (Section III-C..E, SPEC 5)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from . import __version__
+from .config import Settings, settings_to_dict
+from .layout import Layout
+from .metrics import METRICS, compute_scores, greedy_actions
+from .oracle import evaluable_masks, rollout_accuracy, shortest_paths, terminal_cells
+from .train import train_batch, table_bytes
+from .world import EnvSpec, World, draw_envs
+
+RESULTS_SCHEMA = 1
+CHUNK_BYTES = 512 * 1024 * 1024
+
+PAPER = {
+    "source": "Fig. 5 and Section III-E of the paper; '-' where the text gives no number",
+    "policy_accuracy": 0.918,
+    "autonomy": 0.968,
+    "metrics": {
+        "hucb": {"tnr": 0.827, "tpr": 0.909, "f1": 0.944},
+        "choice_difficulty": {"tnr": 0.673},
+        "gaussian_choice_difficulty": {"tnr": 0.289},
+        "count": {},
+    },
+    "ranking_tnr": ["hucb", "choice_difficulty", "gaussian_choice_difficulty", "count"],
+}
+"""The paper's reported figures, for side-by-side tables."""
+
+Progress = Callable[[str, int, int], None]
+"""progress(stage, done, total)."""
+
+
+def flag_unconfident(scores: np.ndarray, evaluable: np.ndarray, fraction: float) -> np.ndarray:
+    """The trigger: the ceil(fraction * n) evaluable states with the lowest scores.
+
+    Ties are broken by state index (lower index flagged first). Works on (S,)
+    or (E, S) arrays; non-evaluable states are never flagged.
+    """
+    scores = np.atleast_2d(scores)
+    evaluable = np.atleast_2d(evaluable)
+    out = np.zeros(scores.shape, dtype=bool)
+    for e in range(scores.shape[0]):
+        states = np.flatnonzero(evaluable[e])
+        k = math.ceil(fraction * len(states) - 1e-9)
+        order = np.argsort(scores[e, states], kind="stable")  # stable: ties by state index
+        out[e, states[order[:k]]] = True
+    return out
+
+
+def confusion(accurate: np.ndarray, flagged: np.ndarray, evaluable: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-environment counts. Positive = accurate action; predicted positive = confident."""
+    confident = ~flagged & evaluable
+    unconf = flagged & evaluable
+    acc = accurate & evaluable
+    inacc = ~accurate & evaluable
+    return {
+        "tp": (acc & confident).sum(axis=1),
+        "fn": (acc & unconf).sum(axis=1),
+        "tn": (inacc & unconf).sum(axis=1),
+        "fp": (inacc & confident).sum(axis=1),
+    }
+
+
+def _ratio(num, den):
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    return np.divide(num, den, out=np.full(np.broadcast(num, den).shape, np.nan), where=den > 0)
+
+
+def rates(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """TPR, TNR, precision and F1 (NaN where undefined)."""
+    tpr = _ratio(c["tp"], c["tp"] + c["fn"])
+    tnr = _ratio(c["tn"], c["tn"] + c["fp"])
+    precision = _ratio(c["tp"], c["tp"] + c["fp"])
+    f1 = _ratio(2 * precision * tpr, precision + tpr)
+    return {"tpr": tpr, "tnr": tnr, "precision": precision, "f1": f1}
+
+
+def auroc(scores: np.ndarray, accurate: np.ndarray, evaluable: np.ndarray) -> np.ndarray:
+    """Per-environment area under the ROC curve of score for 'accurate' (ties count half).
+
+    NaN for an environment whose evaluable states are all accurate (or all not).
+    """
+    out = np.full(scores.shape[0], np.nan)
+    for e in range(scores.shape[0]):
+        s = scores[e, evaluable[e]]
+        y = accurate[e, evaluable[e]]
+        n_pos, n_neg = int(y.sum()), int((~y).sum())
+        if n_pos == 0 or n_neg == 0:
+            continue
+        out[e] = (_midranks(s)[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg)
+    return out
+
+
+def _midranks(x: np.ndarray) -> np.ndarray:
+    """1-based ranks with ties given their average rank (-inf and +inf allowed)."""
+    order = np.argsort(x, kind="stable")
+    sx = x[order]
+    ranks = np.empty(len(x))
+    boundaries = np.flatnonzero(np.r_[True, sx[1:] != sx[:-1], True])
+    for lo, hi in zip(boundaries[:-1], boundaries[1:]):
+        ranks[order[lo:hi]] = (lo + 1 + hi) / 2
+    return ranks
+
+
+def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
+                      optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
+                      rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Supervised rollouts (SPEC 5): the robot acts unless its state is flagged,
+    where a simulated supervisor gives the optimal action.
+
+    Returns per-environment robot actions, human actions and goals reached.
+    """
+    E = len(envs)
+    goal, trap = terminal_cells(world, envs)
+    robot = np.zeros(E, dtype=np.int64)
+    human = np.zeros(E, dtype=np.int64)
+    goals = np.zeros(E, dtype=np.int64)
+    if n_starts == 0:
+        return {"robot": robot, "human": human, "goals": goals}
+    starts = np.empty((E, n_starts), dtype=np.int64)
+    for e in range(E):
+        states = np.flatnonzero(evaluable[e])
+        starts[e] = states[rng.integers(0, len(states), size=n_starts)]
+    rows = np.arange(E)[:, None]
+    cur = starts
+    alive = np.ones_like(cur, dtype=bool)
+    for _ in range(max_steps):
+        ask = flagged[rows, cur]
+        a = np.where(ask, optimal[rows, cur], actions[rows, cur])
+        robot += (alive & ~ask).sum(axis=1)
+        human += (alive & ask).sum(axis=1)
+        nxt = world.next_state[cur, a]
+        cell = world.cell_of[nxt]
+        hit_goal = cell == goal[:, None]
+        goals += (alive & hit_goal).sum(axis=1)
+        alive &= ~(hit_goal | (cell == trap[:, None]))
+        if not alive.any():
+            break
+        cur = nxt
+    return {"robot": robot, "human": human, "goals": goals}
+
+
+def _nanmean(x) -> float | None:
+    x = np.asarray(x, float)
+    x = x[~np.isnan(x)]
+    return float(x.mean()) if len(x) else None
+
+
+def chunk_size(world: World, settings: Settings) -> int:
+    if settings.evaluate.chunk:
+        return settings.evaluate.chunk
+    return max(1, CHUNK_BYTES // max(1, table_bytes(world, settings, 1)))
+
+
+def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None = None) -> dict:
+    """Train settings.evaluate.envs environments and score the four triggers.
+
+    Returns the results document (schema 1) described in the README.
+    """
+    t_wall = time.perf_counter()
+    ev = settings.evaluate
+    world = World(layout)
+    master = np.random.default_rng(ev.seed)
+    env_rng, train_rng, metric_rng, auto_rng = master.spawn(4)
+    envs = draw_envs(layout, ev.envs, env_rng)
+    per_env: dict[str, dict[str, list]] = {m: {} for m in METRICS}
+    accuracy: list[np.ndarray] = []
+    steps = 0
+    train_seconds = 0.0
+    total_eps = ev.envs * settings.train.episodes
+    size = chunk_size(world, settings)
+    for lo in range(0, len(envs), size):
+        batch = envs[lo:lo + size]
+
+        def train_progress(done, total, _lo=lo):
+            if progress:
+                progress("train", _lo * settings.train.episodes + done, total_eps)
+
+        t0 = time.perf_counter()
+        tables = train_batch(world, batch, settings, train_rng, progress=train_progress)
+        train_seconds += time.perf_counter() - t0
+        steps += tables.steps
+        chunk = evaluate_tables(world, batch, tables, settings, metric_rng, auto_rng)
+        accuracy.append(chunk["accuracy"])
+        for name, values in chunk["metrics"].items():
+            for key, arr in values.items():
+                per_env[name].setdefault(key, []).append(arr)
+        if progress:
+            progress("evaluate", lo + len(batch), len(envs))
+    joined = {m: {k: np.concatenate(v) for k, v in d.items()} for m, d in per_env.items()}
+    return build_results(layout, settings, np.concatenate(accuracy), joined, steps, train_seconds,
+                         time.perf_counter() - t_wall)
+
+
+def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Settings,
+                    metric_rng: np.random.Generator, auto_rng: np.random.Generator) -> dict:
+    """Per-environment accuracy and, per metric, confusion counts, AUROC, sweep and autonomy."""
+    ev = settings.evaluate
+    actions = greedy_actions(tables.q)
+    evaluable = evaluable_masks(world, envs)
+    accurate = rollout_accuracy(world, envs, actions, ev.horizon)
+    _, optimal = shortest_paths(world, envs)
+    acc = (accurate & evaluable).sum(axis=1) / evaluable.sum(axis=1)
+    scores = compute_scores(tables, settings, metric_rng)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for name, sc in scores.items():
+        flagged = flag_unconfident(sc, evaluable, settings.handover.fraction)
+        c = confusion(accurate, flagged, evaluable)
+        auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable,
+                                 ev.autonomy_starts, ev.autonomy_max_steps, auto_rng)
+        entry = dict(c)
+        entry["auroc"] = auroc(sc, accurate, evaluable)
+        entry["robot_actions"] = auto["robot"]
+        entry["human_actions"] = auto["human"]
+        entry["goals"] = auto["goals"]
+        for f in ev.sweep:
+            r = rates(confusion(accurate, flag_unconfident(sc, evaluable, f), evaluable))
+            entry[f"sweep_tpr_{f}"] = r["tpr"]
+            entry[f"sweep_tnr_{f}"] = r["tnr"]
+        out[name] = entry
+    return {"accuracy": acc, "metrics": out}
+
+
+def build_results(layout: Layout, settings: Settings, accuracy: np.ndarray, per_env: dict, steps: int,
+                  train_seconds: float, wall_seconds: float) -> dict:
+    config = settings_to_dict(settings)
+    config.update(envs=settings.evaluate.envs, episodes=settings.train.episodes, seed=settings.evaluate.seed)
+    metrics = {}
+    for name, d in per_env.items():
+        r = rates(d)
+        pooled_counts = {k: int(d[k].sum()) for k in ("tp", "fp", "tn", "fn")}
+        pooled = {k: (None if np.isnan(v) else float(v)) for k, v in rates(pooled_counts).items()}
+        total = d["robot_actions"] + d["human_actions"]
+        autonomy = _ratio(d["robot_actions"], total)
+        metrics[name] = {
+            "tpr": _nanmean(r["tpr"]),
+            "tnr": _nanmean(r["tnr"]),
+            "precision": _nanmean(r["precision"]),
+            "f1": _nanmean(r["f1"]),
+            "autonomy": _nanmean(autonomy),
+            "auroc": _nanmean(d["auroc"]),
+            "envs_without_inaccurate": int(((d["tn"] + d["fp"]) == 0).sum()),
+            "pooled": {**pooled_counts, **pooled},
+            "supervised_goal_rate": float(d["goals"].sum() / max(1, settings.evaluate.autonomy_starts * len(accuracy))),
+            "sweep": [
+                {"fraction": f, "tpr": _nanmean(d[f"sweep_tpr_{f}"]), "tnr": _nanmean(d[f"sweep_tnr_{f}"])}
+                for f in settings.evaluate.sweep
+            ],
+        }
+    return {
+        "schema": RESULTS_SCHEMA,
+        "app_version": __version__,
+        "layout": layout.name,
+        "layout_map": layout.map_text,
+        "config": config,
+        "policy_accuracy": float(accuracy.mean()),
+        "policy_accuracy_min": float(accuracy.min()),
+        "policy_accuracy_max": float(accuracy.max()),
+        "training_steps": int(steps),
+        "train_seconds": float(train_seconds),
+        "wall_seconds": float(wall_seconds),
+        "metrics": metrics,
+        "ranking_tnr": sorted(metrics, key=lambda m: -(metrics[m]["tnr"] or 0.0)),
+        "paper": PAPER,
+    }

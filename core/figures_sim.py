@@ -1,0 +1,46 @@
+"""Fig. 5-style bar chart of the simulation results (matplotlib, imported lazily)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def plot_fig5(results: dict, path: str | Path) -> Path:
+    """Bars of TNR, TPR and F1 per metric; the paper's reported values as black ticks."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .metrics import LABELS
+
+    names = ["count", "choice_difficulty", "gaussian_choice_difficulty", "hucb"]
+    measures = [("tnr", "inaccurate -> handover (TNR)"), ("tpr", "accurate -> autonomous (TPR)"), ("f1", "F1")]
+    fig, ax = plt.subplots(figsize=(9, 4.2), dpi=120)
+    width = 0.26
+    x = np.arange(len(names))
+    colors = ["#c0392b", "#2e86c1", "#7d3c98"]
+    for j, (key, label) in enumerate(measures):
+        vals = [100 * (results["metrics"][n][key] or 0.0) for n in names]
+        bars = ax.bar(x + (j - 1) * width, vals, width, label=label, color=colors[j])
+        ax.bar_label(bars, fmt="%.1f", fontsize=7, padding=1)
+        for i, n in enumerate(names):
+            paper = results["paper"]["metrics"].get(n, {}).get(key)
+            if paper is not None:
+                xi = x[i] + (j - 1) * width
+                ax.plot([xi - width / 2, xi + width / 2], [100 * paper] * 2, color="black", lw=2)
+    ax.plot([], [], color="black", lw=2, label="paper (where reported)")
+    ax.set_xticks(x, [LABELS[n] for n in names])
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("%")
+    cfg = results["config"]
+    ax.set_title(f"{results['layout']}: {cfg['envs']} envs x {cfg['episodes']} episodes, "
+                 f"accuracy {100 * results['policy_accuracy']:.1f}%, hucb.score={cfg['hucb']['score']}, "
+                 f"train.start={cfg['train']['start']}", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", ncol=2)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,118 @@
+"""The four confidence metrics (paper III-C, SPEC 4), as pure functions of the tables.
+
+Each returns an oriented score of shape (E, S): higher = more confident. The
+handover trigger flags the lowest scores, so every metric is oriented before
+it reaches the trigger.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .config import Settings
+from .train import TrainedTables
+
+MetricFn = Callable[[TrainedTables, Settings, np.random.Generator], np.ndarray]
+METRICS: dict[str, MetricFn] = {}
+"""Registry: metric name -> function(tables, settings, rng) -> (E, S) oriented score."""
+
+LABELS = {
+    "count": "Count of examples",
+    "choice_difficulty": "Choice difficulty",
+    "gaussian_choice_difficulty": "Gaussian choice difficulty",
+    "hucb": "Historical UCB",
+}
+
+
+def register(name: str) -> Callable[[MetricFn], MetricFn]:
+    def deco(fn: MetricFn) -> MetricFn:
+        METRICS[name] = fn
+        return fn
+
+    return deco
+
+
+def gap_top2(values: np.ndarray) -> np.ndarray:
+    """Best minus second-best along the last axis."""
+    part = np.sort(values, axis=-1)
+    return part[..., -1] - part[..., -2]
+
+
+def greedy_actions(q: np.ndarray) -> np.ndarray:
+    """The policy: argmax over actions, first index on ties."""
+    return q.argmax(axis=-1)
+
+
+@register("count")
+def count_of_examples(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
+    """Episodes in which the state was visited (paper III-C(1))."""
+    return tables.visits.astype(np.float64)
+
+
+@register("choice_difficulty")
+def choice_difficulty(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
+    """Best minus second-best Q(s, .) (paper III-C(2))."""
+    return gap_top2(tables.q)
+
+
+def gaussian_upper(tables: TrainedTables, z: float) -> np.ndarray:
+    """mean + z * std of each Q(s, a) stream (population std; 0 before two updates)."""
+    n = tables.w_n
+    var = np.divide(tables.w_m2, n, out=np.zeros_like(tables.w_m2), where=n > 0)
+    return tables.w_mean + z * np.sqrt(np.maximum(var, 0.0))
+
+
+@register("gaussian_choice_difficulty")
+def gaussian_choice_difficulty(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
+    """Choice difficulty on the Gaussian upper values (paper III-C(3))."""
+    return gap_top2(gaussian_upper(tables, settings.gaussian.z))
+
+
+def hucb_bound(history: np.ndarray, n_valid: np.ndarray, group: int, samples: int, percentile: float,
+               rng: np.random.Generator) -> np.ndarray:
+    """Bootstrap upper bound of each history (White & White 2010, discrete form).
+
+    history (..., N) holds n_valid (...) recorded values in its first slots
+    (ring order is irrelevant: groups are drawn uniformly with replacement).
+    Draw `samples` groups of `group` values, average each group and take the
+    `percentile` of the group means. NaN where fewer than `group` values exist.
+    """
+    shape = n_valid.shape
+    flat_h = history.reshape(-1, history.shape[-1])
+    flat_n = np.minimum(n_valid.reshape(-1), history.shape[-1])
+    out = np.full(flat_n.shape, np.nan)
+    ok = np.flatnonzero(flat_n >= group)
+    step = max(1, 2_000_000 // max(1, samples * group))  # bound the draw tensor's memory
+    for lo in range(0, len(ok), step):
+        idx = ok[lo:lo + step]
+        u = rng.random((len(idx), samples, group))
+        pick = np.minimum((u * flat_n[idx, None, None]).astype(np.int64), flat_n[idx, None, None] - 1)
+        means = np.take_along_axis(flat_h[idx], pick.reshape(len(idx), -1), axis=1)
+        means = means.reshape(len(idx), samples, group).mean(axis=2)
+        out[idx] = np.percentile(means, percentile, axis=1)
+    return out.reshape(shape)
+
+
+@register("hucb")
+def historical_ucb(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
+    """Historical upper confidence bound of the greedy action (paper III-C(4), SPEC 4.4).
+
+    signed: -(UCB - Q); absolute: -|Q - UCB|. Fewer than k recorded values: -inf
+    (least confident).
+    """
+    h = settings.hucb
+    a = greedy_actions(tables.q)[..., None]
+    q = np.take_along_axis(tables.q, a, axis=-1)[..., 0]
+    hist = np.take_along_axis(tables.hist, a[..., None], axis=-2)[..., 0, :]
+    n = np.take_along_axis(tables.hist_n, a, axis=-1)[..., 0]
+    ucb = hucb_bound(hist, n, h.group, settings.hucb_samples, h.percentile, rng)
+    gap = ucb - q if h.score == "signed" else np.abs(q - ucb)
+    return np.where(np.isnan(ucb), -np.inf, -gap)
+
+
+def compute_scores(tables: TrainedTables, settings: Settings, rng: np.random.Generator,
+                   names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """Every (or the named) metric's oriented (E, S) scores."""
+    return {name: METRICS[name](tables, settings, rng) for name in (names or tuple(METRICS))}

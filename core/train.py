@@ -1,0 +1,261 @@
+"""Tabular Q-learning with the bookkeeping of the four confidence metrics.
+
+One environment's training is a strictly sequential loop (every update reads
+the values the previous one wrote), so the batch of environments is spread
+over cores while each environment runs a compiled per-step kernel. The same
+kernel function, interpreted by CPython, is the straightforward per-step loop
+the benchmark compares against (``train_env_reference``); a numpy version
+vectorised across environments reached only about 1.1 M steps/s here, a
+third of the target (benchmarks/numpy_vectorised.py, README "Performance").
+
+Bookkeeping (paper III-C): per-episode visit counts, a Welford running
+mean/variance of every Q(s, a) stream, and a ring buffer of the last N values
+of every Q(s, a). Each environment draws from its own Generator, spawned from
+the run's seed, so its tables do not depend on thread scheduling or on which
+other environments share the batch.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .config import Settings
+from .world import EnvSpec, World
+
+Progress = Callable[[int, int], None]
+"""progress(done, total) callback; counts episodes over the batch."""
+
+_EPISODE_CHUNK = 250  # episodes per kernel call, so progress can be reported
+
+
+@dataclass
+class TrainedTables:
+    """What training leaves behind for a batch of E environments (S states, 3 actions)."""
+
+    q: np.ndarray
+    """(E, S, 3) Q-values."""
+    visits: np.ndarray
+    """(E, S) episodes in which each state was visited (at most one count per episode)."""
+    w_n: np.ndarray
+    """(E, S, 3) number of updates of each Q(s, a) (Welford count)."""
+    w_mean: np.ndarray
+    """(E, S, 3) running mean of the Q(s, a) values after each update."""
+    w_m2: np.ndarray
+    """(E, S, 3) running sum of squared deviations from the mean (Welford M2)."""
+    hist: np.ndarray
+    """(E, S, 3, N) ring buffer of the last N values of Q(s, a)."""
+    hist_n: np.ndarray
+    """(E, S, 3) values ever written to the ring buffer (next slot = hist_n % N)."""
+    steps: int
+    """Training steps taken over the whole batch."""
+
+    @property
+    def n_envs(self) -> int:
+        return self.q.shape[0]
+
+    def env(self, i: int) -> "TrainedTables":
+        """The tables of environment i as a batch of one."""
+        sl = slice(i, i + 1)
+        return TrainedTables(
+            self.q[sl], self.visits[sl], self.w_n[sl], self.w_mean[sl], self.w_m2[sl],
+            self.hist[sl], self.hist_n[sl], self.steps,
+        )
+
+    @classmethod
+    def zeros(cls, n_envs: int, n_states: int, n_hist: int) -> "TrainedTables":
+        shape = (n_envs, n_states, 3)
+        return cls(
+            q=np.zeros(shape),
+            visits=np.zeros((n_envs, n_states), dtype=np.int64),
+            w_n=np.zeros(shape, dtype=np.int64),
+            w_mean=np.zeros(shape),
+            w_m2=np.zeros(shape),
+            hist=np.zeros(shape + (n_hist,)),
+            hist_n=np.zeros(shape, dtype=np.int64),
+            steps=0,
+        )
+
+
+def table_bytes(world: World, settings: Settings, n_envs: int) -> int:
+    """Memory the training tables of n_envs environments need."""
+    per_pair = 8 * (settings.hucb.history + 5)
+    return n_envs * world.n_states * (3 * per_pair + 16)
+
+
+def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
+               alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
+    """Episodes [ep0, ep1) of one environment; returns the steps taken.
+
+    Written as a plain per-step loop: numba compiles it, and interpreted it is
+    the reference implementation.
+    """
+    n_hist = hist.shape[2]
+    n_starts = starts.shape[0]
+    steps = 0
+    for ep in range(ep0, ep1):
+        if fixed_start >= 0:
+            s = fixed_start
+        else:
+            s = starts[min(int(rng.random() * n_starts), n_starts - 1)]
+        for _t in range(max_steps):
+            if last_ep[s] != ep:  # at most one count per episode
+                visits[s] += 1
+                last_ep[s] = ep
+            if rng.random() < epsilon:
+                a = min(int(rng.random() * 3), 2)
+            else:
+                # Greedy with uniform tie-breaking: Q starts at 0 everywhere.
+                best = q[s, 0]
+                n_best = 1
+                a = 0
+                for b in range(1, 3):
+                    v = q[s, b]
+                    if v > best:
+                        best = v
+                        a = b
+                        n_best = 1
+                    elif v == best:
+                        n_best += 1
+                if n_best > 1:
+                    pick = min(int(rng.random() * n_best), n_best - 1)
+                    for b in range(3):
+                        if q[s, b] == best:
+                            if pick == 0:
+                                a = b
+                                break
+                            pick -= 1
+            s2 = next_state[s, a]
+            c2 = cell_of[s2]
+            done = True
+            if c2 == goal:
+                target = 100.0
+            elif c2 == trap:
+                target = -100.0
+            else:
+                done = False
+                nq = q[s2, 0]
+                if q[s2, 1] > nq:
+                    nq = q[s2, 1]
+                if q[s2, 2] > nq:
+                    nq = q[s2, 2]
+                target = -1.0 + gamma * nq
+            new = q[s, a] + alpha * (target - q[s, a])
+            q[s, a] = new
+            # Welford's online mean and variance of the Q(s, a) stream.
+            n = w_n[s, a] + 1
+            w_n[s, a] = n
+            delta = new - w_mean[s, a]
+            w_mean[s, a] += delta / n
+            w_m2[s, a] += delta * (new - w_mean[s, a])
+            # Ring buffer of the last N values of Q(s, a).
+            k = hist_n[s, a]
+            hist[s, a, k % n_hist] = new
+            hist_n[s, a] = k + 1
+            steps += 1
+            if done:
+                break
+            s = s2
+    return steps
+
+
+_compiled = None
+_compile_lock = threading.Lock()
+
+
+def compiled_kernel():
+    """The numba-compiled kernel (compiled once per machine, cached on disk)."""
+    global _compiled
+    with _compile_lock:
+        if _compiled is None:
+            import numba
+
+            _compiled = numba.njit(cache=True, nogil=True)(_train_env)
+        return _compiled
+
+
+def env_streams(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
+    """One independent Generator per environment, spawned from the run's Generator."""
+    return rng.spawn(n)
+
+
+def _env_inputs(world: World, envs: list[EnvSpec], settings: Settings):
+    goal = [world.cell_index(e.goal) for e in envs]
+    trap = [world.cell_index(e.trap) if e.trap is not None else -1 for e in envs]
+    starts = [np.flatnonzero(world.evaluable_mask(e)).astype(np.int64) for e in envs]
+    fixed = -1
+    if settings.train.start == "fixed":
+        fixed = world.state(*world.layout.start, world.layout.start_heading)
+    return goal, trap, starts, fixed
+
+
+def train_batch(
+    world: World,
+    envs: list[EnvSpec],
+    settings: Settings,
+    rng: np.random.Generator,
+    progress: Progress | None = None,
+    workers: int | None = None,
+    kernel: Callable | None = None,
+) -> TrainedTables:
+    """Train every environment for settings.train.episodes episodes.
+
+    kernel defaults to the compiled one; pass ``_train_env`` for the
+    interpreted reference (same draws, same tables, much slower).
+    """
+    cfg = settings.train
+    kernel = kernel or compiled_kernel()
+    E, S = len(envs), world.n_states
+    tables = TrainedTables.zeros(E, S, settings.hucb.history)
+    last_ep = np.full((E, S), -1, dtype=np.int64)
+    goal, trap, starts, fixed = _env_inputs(world, envs, settings)
+    streams = env_streams(rng, E)
+    steps = np.zeros(E, dtype=np.int64)
+    done_eps = [0]
+    lock = threading.Lock()
+
+    def run_env(i: int) -> None:
+        for ep0 in range(0, cfg.episodes, _EPISODE_CHUNK):
+            ep1 = min(ep0 + _EPISODE_CHUNK, cfg.episodes)
+            steps[i] += kernel(
+                world.next_state, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
+                cfg.max_steps, cfg.alpha, cfg.gamma, cfg.epsilon, streams[i],
+                tables.q[i], tables.visits[i], last_ep[i], tables.w_n[i], tables.w_mean[i],
+                tables.w_m2[i], tables.hist[i], tables.hist_n[i],
+            )
+            with lock:
+                done_eps[0] += ep1 - ep0
+
+    total = E * cfg.episodes
+    workers = workers or min(E, os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_env, i) for i in range(E)]
+        pending = set(futures)
+        while pending:
+            finished = {f for f in pending if f.done()}
+            for f in finished:
+                f.result()  # re-raise a worker's error here
+            pending -= finished
+            if progress is not None:
+                progress(done_eps[0], total)
+            if pending:
+                _wait(pending)
+    tables.steps = int(steps.sum())
+    return tables
+
+
+def _wait(pending) -> None:
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+
+
+def train_env_reference(world: World, envs: list[EnvSpec], settings: Settings, rng: np.random.Generator,
+                        progress: Progress | None = None) -> TrainedTables:
+    """The straightforward per-step Python loop: same code, interpreted, one thread."""
+    return train_batch(world, envs, settings, rng, progress=progress, workers=1, kernel=_train_env)

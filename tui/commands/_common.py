@@ -1,0 +1,65 @@
+"""Argument helpers shared by the commands (light imports only)."""
+
+from __future__ import annotations
+
+import argparse
+from contextlib import contextmanager
+
+
+def add_settings_args(p: argparse.ArgumentParser) -> None:
+    """--config FILE and repeated --set section.key=value."""
+    p.add_argument("--config", metavar="FILE", help="YAML experiment file of settings (sections as in SPEC 9)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one setting, e.g. --set hucb.score=absolute (repeatable)")
+
+
+def add_layout_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--layout", metavar="FILE|NAME", default=None,
+                   help="layout YAML file, or the name of a shipped layout (default: the paper's 5x12 maze)")
+
+
+def settings_from_args(args, **direct) -> "Settings":
+    """Defaults, then --config, then explicit options (direct), then --set."""
+    from core.config import Settings, apply_mapping, apply_overrides, load_config
+
+    settings = Settings()
+    if getattr(args, "config", None):
+        settings = load_config(args.config, settings)
+    nested: dict[str, dict] = {}
+    for key, value in direct.items():
+        if value is not None:
+            section, name = key.split(".")
+            nested.setdefault(section, {})[name] = value
+    settings = apply_mapping(settings, nested, "command line").validate("command line")
+    return apply_overrides(settings, getattr(args, "overrides", None))
+
+
+def layout_from_args(args) -> "Layout":
+    from core.layout import load_layout
+    from core.resources import resolve_layout
+
+    return load_layout(resolve_layout(getattr(args, "layout", None)))
+
+
+@contextmanager
+def progress_bar(description: str, enabled: bool = True):
+    """Yield update(done, total) drawing a Rich progress bar on stderr."""
+    if not enabled:
+        yield lambda done, total: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task(description, total=None)
+        state = {"desc": description}
+
+        def update(done: int, total: int, desc: str | None = None) -> None:
+            if desc and desc != state["desc"]:
+                state["desc"] = desc
+                bar.update(task, description=desc)
+            bar.update(task, completed=done, total=total)
+
+        yield update
