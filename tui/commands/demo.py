@@ -1,14 +1,86 @@
-"""`handover demo` (placeholder until its issue lands)."""
+"""`handover demo`: watch a trained robot with its confidence maps; take over when it asks."""
 
 from __future__ import annotations
 
+CONTROLLER_CHOICES = ("robot", "human", "autonomous", "teleop")
+
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="(not yet available)")
+    p = sub.add_parser(
+        "demo",
+        help="run the robot live with its confidence heatmaps and the card game",
+        description="Train (cached per layout and seed) or load a policy, then show the robot running with "
+        "its per-heading confidence maps and the card game. Keys: space take/return control; "
+        "←/l →/r ↑/f robot actions L/R/F; w/a/s/d + Enter or the mouse for the cards; p pause; "
+        "n or . single step; m switch metric; +/- flagged fraction; q quit.",
+    )
+    p.add_argument("--layout", default=None, metavar="FILE|NAME", help="layout YAML file or shipped layout name (default: the paper's 5x12 maze)")
+    p.add_argument("--controller", default="robot", metavar="NAME", help="handover controller: robot (default), human, autonomous, teleop")
+    p.add_argument("--metric", default="hucb", metavar="NAME", help="confidence metric: count, choice_difficulty, gaussian_choice_difficulty, hucb (default)")
+    p.add_argument("--fraction", type=float, default=0.15, metavar="P", help="share of states flagged unconfident (default 0.15)")
+    p.add_argument("--policy", default=None, metavar="FILE", help="load this policy .npz instead of training")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the environment, training, spawns and cards (default 0)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N", help="training episodes (default 9000)")
+    p.add_argument("--rate", type=float, default=2.0, metavar="HZ", help="robot actions per second (default 2)")
+    p.add_argument("--config", default=None, metavar="FILE", help="experiment settings YAML (train/hucb/... sections)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override one setting")
+    p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from core.errors import InputError
+    import math
+    import os
 
-    raise InputError("demo", "this command is not available yet")
+    from core.config import Settings, apply_overrides, load_config
+    from core.errors import InputError
+    from core.layout import load_layout
+    from core.metrics import METRICS
+    from core.resources import resolve_layout
+
+    if args.controller not in CONTROLLER_CHOICES:
+        from core.controllers import CONTROLLERS
+
+        if args.controller not in CONTROLLERS:
+            raise InputError("--controller", f"unknown controller {args.controller!r} (known: {', '.join(sorted(CONTROLLERS))})")
+    if args.metric not in METRICS:
+        raise InputError("--metric", f"unknown metric {args.metric!r} (known: {', '.join(METRICS)})")
+    if not (math.isfinite(args.rate) and 0 < args.rate <= 50):
+        raise InputError("--rate", f"must be in (0, 50] actions per second, got {args.rate:g}")
+    if not 0 < args.fraction < 1:
+        raise InputError("--fraction", f"must be in (0, 1), got {args.fraction:g}")
+    if args.episodes is not None and args.episodes < 1:
+        raise InputError("--episodes", f"must be >= 1, got {args.episodes}")
+
+    settings = load_config(args.config) if args.config else Settings()
+    settings = apply_overrides(settings, args.set)
+    if args.episodes is not None:
+        from tui.demo_app import settings_with_episodes
+
+        settings = settings_with_episodes(settings, args.episodes)
+
+    layout = load_layout(resolve_layout(args.layout)) if (args.layout or not args.policy) else None
+    policy = None
+    if args.policy:
+        from core.policyfile import load_policy
+
+        policy = load_policy(args.policy, layout)
+        layout = policy.layout
+
+    if args.no_color:
+        os.environ["NO_COLOR"] = "1"  # Textual's own monochrome filter reads it at App creation
+    from tui.demo_app import DemoApp
+
+    app = DemoApp(
+        layout,
+        seed=args.seed,
+        controller=args.controller,
+        metric=args.metric,
+        fraction=args.fraction,
+        rate_hz=args.rate,
+        policy=policy,
+        settings=settings,
+        mono=args.no_color,
+    )
+    app.run()
+    return int(app.return_code or 0)

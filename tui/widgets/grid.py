@@ -141,7 +141,7 @@ class GridView(Widget):
             return [Segment("control: ", Style(dim=True)), Segment(f" {who} ", style)]
         if self.alarm:
             style = Style(bold=True, reverse=True) if self.mono else Style(color=c256(231), bgcolor=c256(160), bold=True)
-            return [Segment(" ⚠ ALARM: robot unsure, give one action ", style)]
+            return [Segment(" ⚠ HELP: robot unsure, act once ", style)]
         return []
 
     def render_line(self, y: int) -> Strip:

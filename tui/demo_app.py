@@ -1,0 +1,253 @@
+"""`handover demo`: a trained robot running with its confidence maps and the card game.
+
+The app trains (or loads from the cache) in a worker thread with a progress
+bar, then shows `SupervisionView`. It owns the round clock: an interval timer
+at the action rate moves it forward unless paused; `n` steps one robot tick.
+Tests pass ``autoplay=False`` and drive the clock themselves (`step`,
+`advance`), so nothing depends on wall-clock time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from textual import on, work
+from textual.app import App, ComposeResult
+from textual.binding import Binding
+from textual.containers import Container, Vertical
+from textual.widgets import Footer, Header, Label, ProgressBar
+
+from core.cards import CardGame
+from core.config import Settings
+from core.controllers import make_controller
+from core.metrics import METRICS
+from core.round import RoundConfig, RoundEngine
+
+from .widgets.supervision import SupervisionView
+
+FRACTION_STEP = 0.05
+FRACTION_MIN, FRACTION_MAX = 0.05, 0.95
+BELL_SPACING_S = 0.25
+
+
+class DemoApp(App):
+    """The robot, its confidence maps and the card board, live."""
+
+    CSS_PATH = ["widgets/widgets.tcss", "app.tcss"]
+    TITLE = "handover demo"
+    BINDINGS = [
+        Binding("p", "pause", "pause"),
+        Binding("n,full_stop", "step", "step", key_display="n/."),
+        Binding("m", "cycle_metric", "metric"),
+        Binding("plus,equals_sign", "fraction(1)", "+flagged", key_display="+"),
+        Binding("minus", "fraction(-1)", "-flagged", key_display="-"),
+        Binding("q", "quit", "quit"),
+    ]
+
+    def __init__(
+        self,
+        layout: Any,
+        *,
+        seed: int = 0,
+        controller: str = "robot",
+        metric: str = "hucb",
+        fraction: float = 0.15,
+        rate_hz: float = 2.0,
+        policy: Any = None,
+        settings: Settings | None = None,
+        cache_dir: Any = None,
+        autoplay: bool = True,
+        mono: bool = False,
+        card_pairs: int = 8,
+        alarm_beeps: int = 3,
+    ) -> None:
+        super().__init__()
+        self.maze = layout
+        self.seed = int(seed)
+        self.controller_name = controller
+        self.metric = metric
+        self.fraction = float(fraction)
+        self.rate_hz = float(rate_hz)
+        self.policy = policy
+        self.settings = settings or Settings()
+        self.cache_dir = cache_dir
+        self.autoplay = autoplay
+        self.mono = bool(mono) or self.no_color
+        self.card_pairs = card_pairs
+        self.alarm_beeps = alarm_beeps
+        self.alarms_rung = 0
+        """Alarms shown so far (every call of `alarm`)."""
+        self.bells_rung = 0
+        """Bells rung so far (headless `bell()` is silent, so tests count here)."""
+        self.paused = not autoplay
+        self.engine: RoundEngine | None = None
+        self.view: SupervisionView | None = None
+        self._t = 0.0
+        self._last = time.monotonic()
+        self._timer = None
+        self.sub_title = f"{layout.name} · seed {seed} · controller {controller}"
+
+    # -- composition ----------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Container(id="main"):
+            if self.policy is None:
+                with Vertical(id="loading"):
+                    yield Label(f"Training the policy for {self.maze.name} (seed {self.seed})…", id="loading-title")
+                    yield Label("cached after the first run", classes="hint")
+                    yield ProgressBar(total=self.settings.train.episodes, show_eta=False, id="progress")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        if self.policy is None:
+            self.train()
+        else:
+            self.call_after_refresh(self._policy_ready, self.policy)
+
+    @work(thread=True, exclusive=True)
+    def train(self) -> None:
+        from core.policyfile import cached_policy
+
+        def progress(done: int, total: int) -> None:
+            self.call_from_thread(self._progress, done, total)
+
+        policy = cached_policy(self.maze, self.seed, self.settings, progress=progress, cache=self.cache_dir)
+        self.call_from_thread(self._policy_ready, policy)
+
+    def _progress(self, done: int, total: int) -> None:
+        for bar in self.query("#progress").results(ProgressBar):
+            bar.update(total=total, progress=done)
+
+    async def _policy_ready(self, policy: Any) -> None:
+        """The policy is there: build the round and show it."""
+        self.policy = policy
+        engine_rng, card_rng = np.random.default_rng(self.seed).spawn(2)
+        controller = make_controller(
+            self.controller_name, policy=policy, metric=self.metric, fraction=self.fraction
+        )
+        config = RoundConfig(duration_s=0.0, action_rate_hz=self.rate_hz, alarm_beeps=self.alarm_beeps)
+        self.engine = RoundEngine(
+            policy.world(), policy.env, policy.actions, controller, config, engine_rng, optimal=policy.optimal
+        )
+        self.engine.start(0.0)
+        cards = CardGame(self.card_pairs, card_rng)
+        self.view = SupervisionView(
+            self.engine, policy, cards, self.clock, metric=self.metric, fraction=self.fraction, mono=self.mono,
+            id="supervision",
+        )
+        main = self.query_one("#main")
+        await main.remove_children()
+        await main.mount(self.view)
+        self._update_note()
+        self.view.focus()
+        self._last = time.monotonic()
+        self._timer = self.set_interval(1.0 / self.rate_hz, self._tick, pause=not self.autoplay)
+
+    # -- the clock -------------------------------------------------------------
+    def clock(self) -> float:
+        """Round time now: the virtual clock, running only while not paused."""
+        if self.paused:
+            return self._t
+        return self._t + (time.monotonic() - self._last)
+
+    def _tick(self) -> None:
+        if self.paused or self.view is None:
+            return
+        now = time.monotonic()
+        self._t += now - self._last
+        self._last = now
+        self.view.advance(self._t)
+
+    def stop_clock(self) -> None:
+        """Stop the interval timer for good (tests, benchmarks)."""
+        self.paused = True
+        if self._timer is not None:
+            self._timer.stop()
+
+    def step(self) -> list[dict]:
+        """One robot tick now (the `n` key)."""
+        if self.view is None:
+            return []
+        out = self.view.step()
+        self._t = max(self._t, self.engine.t)
+        self._last = time.monotonic()
+        return out
+
+    def advance(self, t: float) -> list[dict]:
+        """Move the round clock to t (tests)."""
+        if self.view is None:
+            return []
+        self._t = max(self._t, float(t))
+        return self.view.advance(self._t)
+
+    # -- the alarm ------------------------------------------------------------
+    def alarm(self, beeps: int) -> None:
+        """The one place that rings the bell (`beeps` times, spaced) and shows the alert."""
+        self.alarms_rung += 1
+        for i in range(max(0, int(beeps))):
+            if i == 0:
+                self._ring()
+            else:
+                self.set_timer(i * BELL_SPACING_S, self._ring)
+        self.notify("The robot is unsure here: give it one action (←/l, →/r, ↑/f).", title="Robot asks for help",
+                    severity="warning", timeout=2.5)
+
+    def _ring(self) -> None:
+        self.bells_rung += 1
+        self.bell()
+
+    @on(SupervisionView.AlarmRaised)
+    def _on_alarm(self, message: SupervisionView.AlarmRaised) -> None:
+        self.alarm(message.beeps)
+
+    # -- actions ----------------------------------------------------------------
+    def _update_note(self) -> None:
+        if self.view is None:
+            return
+        self.view.paused = self.paused
+        self.view.note = f"{self.controller_name} · {self.metric} {self.fraction:.0%}"
+        self.view.sync()
+
+    def action_pause(self) -> None:
+        if self.view is None:
+            return
+        if self.paused:
+            self._last = time.monotonic()
+            self.paused = False
+            if self._timer is not None:
+                self._timer.resume()
+        else:
+            self._t = self.clock()
+            self.paused = True
+        self._update_note()
+
+    def action_step(self) -> None:
+        self.step()
+
+    def action_cycle_metric(self) -> None:
+        if self.view is None:
+            return
+        self.metric = METRICS[(METRICS.index(self.metric) + 1) % len(METRICS)] if self.metric in METRICS else METRICS[0]
+        self.view.set_metric(self.metric)
+        self._update_note()
+
+    def action_fraction(self, direction: int) -> None:
+        if self.view is None:
+            return
+        new = round(min(FRACTION_MAX, max(FRACTION_MIN, self.fraction + direction * FRACTION_STEP)), 2)
+        if new == self.fraction:
+            self.bell()
+            return
+        self.fraction = new
+        self.view.set_fraction(new)
+        self._update_note()
+
+
+def settings_with_episodes(settings: Settings, episodes: int | None) -> Settings:
+    """Settings with another training episode count (`--episodes`)."""
+    if episodes is None:
+        return settings
+    return replace(settings, train=replace(settings.train, episodes=int(episodes)))
