@@ -56,28 +56,40 @@ def print_report(console, report, loaded) -> None:
                           f"{s.dropped_rounds} unfinished round(s) left out", highlight=False)
 
     t = Table(title="Participant x condition")
+    heads = {"targets_found": "targets", "matches": "matches", "tlx": "TLX", "sus": "SUS",
+             "handovers": "handovers", "mean_response_s": "resp. s"}
     t.add_column("participant")
     t.add_column("condition")
     for m in MEASURES:
-        t.add_column(m, justify="right")
+        t.add_column(heads[m], justify="right")
     for row in report["table"]:
         t.add_row(row["participant"], row["condition"], *[fmt(row[m]) for m in MEASURES])
     console.print(t)
 
-    h = Table(title="Hypotheses (one-tailed, robot - human)")
-    for col in ("", "measure", "direction", "M robot", "M human", "paired t(df)", "p", "Welch t(df)", "p (Welch)",
-                "d_z", "95% CI of diff", "n for 80%"):
-        h.add_column(col, justify="right" if col not in ("", "measure", "direction") else "left")
+    # One column per hypothesis keeps the table within 80 columns.
+    h = Table(title="H1-H4: one-tailed tests of robot - human")
+    h.add_column("")
+    for name in HYPOTHESES:
+        h.add_column(name, justify="right")
+    rows = {k: [] for k in ("measure", "direction", "mean robot", "mean human", "paired t(df)", "paired p",
+                            "Welch t(df)", "Welch p", "d_z", "95% CI diff", "n for 80%")}
     for name in HYPOTHESES:
         r = report["hypotheses"][name]
         pt, wt = r["paired"], r["welch"]
         lo, hi = r["ci95"]
-        h.add_row(
-            name, r["measure"], r["direction"], fmt(r["means"]["robot"]), fmt(r["means"]["human"]),
-            f"{fmt(pt['t'])}({fmt(pt['df'], 0)})", fmt_p(pt["p"]),
-            f"{fmt(wt['t'])}({fmt(wt['df'], 1)})", fmt_p(wt["p"]),
-            fmt(r["dz"]), f"[{fmt(lo)}, {fmt(hi)}]", fmt(r["n_for_80_power"]),
-        )
+        rows["measure"].append(r["measure"])
+        rows["direction"].append(r["direction"])
+        rows["mean robot"].append(fmt(r["means"]["robot"]))
+        rows["mean human"].append(fmt(r["means"]["human"]))
+        rows["paired t(df)"].append(f"{fmt(pt['t'])}({fmt(pt['df'], 0)})")
+        rows["paired p"].append(fmt_p(pt["p"]))
+        rows["Welch t(df)"].append(f"{fmt(wt['t'])}({fmt(wt['df'], 1)})")
+        rows["Welch p"].append(fmt_p(wt["p"]))
+        rows["d_z"].append(fmt(r["dz"]))
+        rows["95% CI diff"].append(f"[{fmt(lo, 1)}, {fmt(hi, 1)}]")
+        rows["n for 80%"].append(fmt(r["n_for_80_power"]))
+    for label, cells in rows.items():
+        h.add_row(label, *cells)
     console.print(h)
 
     f = Table(title="Forced choice (one-sided binomial vs 50%)")

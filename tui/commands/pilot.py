@@ -1,14 +1,63 @@
-"""`handover pilot` (placeholder until its issue lands)."""
+"""`handover pilot`: synthetic participants through the whole study protocol, headless."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("pilot", help="(not yet available)")
+    p = sub.add_parser(
+        "pilot",
+        help="run simulated participants through the whole study (fast-forward clock) and log them",
+        description="N synthetic participants play both rounds (counterbalanced order) with the study's round "
+        "engine, answer NASA-TLX, SUS and the final survey, and get session logs marked \"pilot\": true, "
+        "with their model parameters under \"synthetic\". The same --seed gives byte-identical *.json records.",
+    )
+    p.add_argument("--participants", type=int, required=True, metavar="N", help="how many (1-999)")
+    p.add_argument("--config", metavar="study.yaml", help="study config (default: the shipped studies/paper.yaml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a study setting, e.g. round_s=30")
+    p.add_argument("--seed", type=int, default=0, help="seed of the participants and their rounds (default 0); the "
+                   "policy and environment come from the config's seed")
+    p.add_argument("--sessions-dir", required=True, metavar="DIR", help="folder for the session logs (created; existing sessions are never overwritten)")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from core.errors import InputError
+    import sys
+    import time
 
-    raise InputError("pilot", "this command is not available yet")
+    from core.errors import InputError
+    from core.pilot import run_pilot, study_policy
+    from core.resources import studies_dir
+    from core.study import StudyConfig, apply_study_overrides, load_study_config
+
+    if not 1 <= args.participants <= 999:
+        raise InputError("--participants", f"must be 1-999, got {args.participants}")
+    if args.seed < 0:
+        raise InputError("--seed", f"must be >= 0, got {args.seed}")
+    if args.config:
+        cfg = load_study_config(args.config)
+    else:
+        shipped = studies_dir() / "paper.yaml"
+        cfg = load_study_config(shipped) if shipped.exists() else StudyConfig()
+    cfg = apply_study_overrides(cfg, args.set)
+
+    t0 = time.perf_counter()
+
+    def trained(done: int, total: int) -> None:
+        print(f"\rtraining the policy: {done}/{total} episodes", end="", file=sys.stderr, flush=True)
+
+    policy = study_policy(cfg, progress=trained)
+    t1 = time.perf_counter()
+    if t1 - t0 > 0.5:
+        print(file=sys.stderr)
+
+    def done(k: int, n: int) -> None:
+        print(f"\rsimulated {k}/{n} participants", end="", file=sys.stderr, flush=True)
+
+    results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir, progress=done)
+    t2 = time.perf_counter()
+    print(file=sys.stderr)
+    print(f"wrote {len(results)} pilot sessions to {args.sessions_dir} "
+          f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
+          f"participants {t2 - t1:.1f} s)")
+    print(f"next: handover analyze {args.sessions_dir} --include-pilot")
+    return 0

@@ -1,0 +1,546 @@
+"""Simulated participants: the whole study protocol, headless, on a fast-forward clock.
+
+Each synthetic participant runs both rounds (counterbalanced order), answers
+NASA-TLX and SUS after each and the final survey, with the same RoundEngine,
+CardGame and SessionLog the real study uses. Nothing waits on the wall
+clock: the simulation jumps from one due event to the next.
+
+The participant model (docs/analysis.md has the full account):
+
+* Attention alternates between the card panel and the robot panel as an
+  alternating renewal process: exponential dwell times whose means give the
+  participant's share of time on the robot panel (``attention``) and glance
+  switches per second (``switch_rate_hz``). Under robot-initiated handover
+  the voluntary glances shrink by ``reliance`` (the alarm will call them).
+* Cards: one flip every ``flip_interval_s`` while on the card panel. Every
+  card seen is remembered with probability ``memory``; a known pair is
+  played at once; a look at the robot panel keeps each remembered card with
+  probability ``memory`` (distraction).
+* Robot-initiated: the alarm is heard whatever the attention; the answer
+  comes ``reaction_s`` later (one action, then the engine re-checks); a new
+  alarm right after is answered after ``key_interval_s``.
+* Human-initiated: a problem is noticed only while on the robot panel: the
+  robot comes back to a state seen during the last ``loop_window`` observed
+  ticks (a loop, or bumping a wall). ``reaction_s`` later Space takes
+  control; the participant drives one key every ``key_interval_s`` with the
+  optimal action (``policy.optimal``; a wrong one with ``error_rate``) until
+  the robot stands where its own policy would reach the goal
+  (``policy.accurate``: "satisfied the robot will operate successfully from
+  that point onward", paper IV-B), or after ``MAX_DRIVE_ACTIONS``, and hands
+  back with Space.
+* Surveys derive from the experienced workload of the round: share of time
+  on the robot panel, handovers per minute, share of time driving, traps.
+
+Determinism: every draw comes from Generators spawned from
+``SeedSequence([seed, participant number])``; timestamps of the records
+derive from a fixed epoch (``PILOT_EPOCH``) plus simulated time, so the same
+seed writes byte-identical ``*.json`` records. (The ``*.jsonl`` journals keep
+the session writer's wall-clock ``at`` stamps.)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+PILOT_EPOCH = datetime(2000, 1, 1, tzinfo=timezone.utc)
+"""Pilot sessions are dated from here: participant k starts k hours later."""
+SURVEY_S = 90.0
+"""Simulated seconds spent on the two surveys after a round (for the timestamps)."""
+MAX_DRIVE_ACTIONS = 40
+"""A driving participant hands back after this many actions whatever the state."""
+MODEL_VERSION = 1
+"""Version of the participant model, stored in every synthetic log."""
+EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Participant:
+    """Parameters of one simulated participant (stored under ``synthetic.params``)."""
+
+    attention: float
+    """Share of time on the robot panel when nothing calls (human-initiated round)."""
+    switch_rate_hz: float
+    """Attention switches between the panels per second."""
+    reliance: float
+    """Factor on the voluntary robot-panel share under robot-initiated handover (trust in the alarm)."""
+    reaction_s: float
+    """Mean time from an alarm, or from noticing a problem, to the first key."""
+    key_interval_s: float
+    """Mean time between keys while driving or answering alarms."""
+    error_rate: float
+    """Chance a driving key is not the optimal action (uniform over the other two)."""
+    loop_window: int
+    """Observed robot ticks remembered when judging whether it loops."""
+    memory: float
+    """Chance a card seen is remembered; also the chance a memory survives a look away."""
+    flip_interval_s: float
+    """Mean time per card flip while on the card panel."""
+    tlx_base: float
+    """Workload the participant reports for an effortless round (0-100)."""
+    sus_base: float
+    """Usability the participant reports for a system that never interrupts (0-100)."""
+
+
+def draw_participant(rng: np.random.Generator) -> Participant:
+    """One participant's parameters, from plausible ranges."""
+    return Participant(
+        attention=float(np.clip(rng.beta(2.0, 5.0), 0.03, 0.8)),
+        switch_rate_hz=float(rng.uniform(0.05, 0.25)),
+        reliance=float(rng.uniform(0.2, 0.7)),
+        reaction_s=float(np.clip(rng.lognormal(math.log(0.8), 0.3), 0.25, 3.0)),
+        key_interval_s=float(rng.uniform(0.3, 0.7)),
+        error_rate=float(rng.uniform(0.02, 0.15)),
+        loop_window=int(rng.integers(6, 17)),
+        memory=float(rng.uniform(0.3, 0.9)),
+        flip_interval_s=float(rng.uniform(0.7, 1.3)),
+        tlx_base=float(np.clip(rng.normal(35.0, 10.0), 5.0, 70.0)),
+        sus_base=float(np.clip(rng.normal(78.0, 8.0), 40.0, 98.0)),
+    )
+
+
+@dataclass
+class Experience:
+    """What a round felt like to the participant (the survey model's input)."""
+
+    duration_s: float
+    """Round length."""
+    robot_panel_s: float = 0.0
+    """Time on the robot panel (glances, answering alarms, driving)."""
+    driving_s: float = 0.0
+    """Time answering alarms or holding control."""
+    interruptions: int = 0
+    """Alarms (robot-initiated) or take-overs (human-initiated)."""
+    noticed: int = 0
+    """Problems noticed while watching (human-initiated)."""
+    traps: int = 0
+    """Times the robot fell into the trap."""
+    targets_found: int = 0
+    """Targets of the round."""
+    matches: int = 0
+    """Card matches of the round."""
+
+
+class _Jitter:
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+
+    def __call__(self, mean: float) -> float:
+        # Lognormal with median `mean`: keys and reactions vary, never negative.
+        return float(mean * self.rng.lognormal(0.0, 0.25))
+
+
+class _CardPlayer:
+    """Memory-game strategy with imperfect memory."""
+
+    def __init__(self, cards, p: Participant, rng: np.random.Generator):
+        self.cards = cards
+        self.p = p
+        self.rng = rng
+        self.known: dict[int, str] = {}
+        self.first: int | None = None
+        self.board = cards.boards
+
+    def distracted(self) -> None:
+        keep = self.rng.random(len(self.known)) < self.p.memory
+        self.known = {i: s for (i, s), k in zip(sorted(self.known.items()), keep) if k}
+
+    def _pick(self, exclude: int | None) -> int | None:
+        c = self.cards
+        open_ = [i for i in range(len(c.cards)) if not c.cleared[i] and i != exclude]
+        if not open_:
+            return None
+        unknown = [i for i in open_ if i not in self.known]
+        pool = unknown or open_
+        return pool[int(self.rng.integers(len(pool)))]
+
+    def play(self, t: float) -> None:
+        c = self.cards
+        c.advance(t)
+        if c.boards != self.board:  # a new deal: nothing remembered applies
+            self.board, self.known, self.first = c.boards, {}, None
+        if all(c.cleared):
+            return  # waiting for the next deal
+        for i in [i for i in self.known if c.cleared[i]]:
+            del self.known[i]
+        if self.first is not None and (c.cleared[self.first] or not c.face_up[self.first]):
+            self.first = None
+        target = None
+        if self.first is None:
+            by_symbol: dict[str, list[int]] = {}
+            for i, s in sorted(self.known.items()):
+                by_symbol.setdefault(s, []).append(i)
+            pair = next((v for v in by_symbol.values() if len(v) >= 2), None)
+            target = pair[0] if pair else self._pick(None)
+        else:
+            want = c.cards[self.first]
+            target = next((i for i, s in sorted(self.known.items()) if s == want and i != self.first), None)
+            if target is None:
+                target = self._pick(self.first)
+        if target is None:
+            return
+        c.flip(target, t)
+        if self.rng.random() < self.p.memory:
+            self.known[target] = c.cards[target]
+        self.first = target if self.first is None else None
+
+
+def simulate_round(
+    engine,
+    cards,
+    condition: str,
+    p: Participant,
+    accurate: np.ndarray,
+    optimal: np.ndarray,
+    rng: np.random.Generator,
+    duration_s: float,
+) -> Experience:
+    """Start and play one round to its end; the engine and the card game log their own events."""
+    jit = _Jitter(rng)
+    player = _CardPlayer(cards, p, rng)
+    exp = Experience(duration_s=duration_s)
+    share = p.attention if condition == "human" else p.attention * p.reliance
+    share = min(max(share, 1e-3), 1 - 1e-3)
+    cycle = 2.0 / p.switch_rate_hz
+
+    def dwell(on_robot: bool) -> float:
+        return float(rng.exponential(cycle * (share if on_robot else 1 - share)))
+
+    focus = "cards"
+    focus_since = 0.0
+    mode = "idle"  # idle | answer | take | drive
+    t_switch = dwell(False)
+    t_flip = jit(p.flip_interval_s)
+    t_act: float | None = None
+    seen: deque[int] = deque(maxlen=p.loop_window)
+    drive_start = 0.0
+    drive_actions = 0
+
+    def set_focus(new: str, t: float) -> None:
+        nonlocal focus, focus_since
+        if new == focus:
+            return
+        if focus == "robot":
+            exp.robot_panel_s += t - focus_since
+            player.distracted()
+        focus, focus_since = new, t
+        if new == "robot":
+            seen.clear()
+            seen.append(engine.state)
+
+    def back_to_cards(t: float) -> None:
+        nonlocal mode, t_act, t_flip, t_switch
+        exp.driving_s += t - drive_start
+        mode, t_act = "idle", None
+        set_focus("cards", t)
+        t_flip = t + jit(p.flip_interval_s)
+        t_switch = t + dwell(False)
+
+    def key_for(state: int) -> int:
+        a = int(optimal[state])
+        if rng.random() < p.error_rate:
+            a = (a + 1 + int(rng.integers(2))) % 3
+        return a
+
+    def handle(events: list[dict], t: float) -> None:
+        nonlocal mode, t_act, drive_start
+        for ev in events:
+            kind = ev["type"]
+            if kind == "alarm" and mode == "idle":
+                exp.interruptions += 1
+                delay = p.key_interval_s if focus == "robot" else p.reaction_s
+                set_focus("robot", t)
+                mode, t_act, drive_start = "answer", ev["t"] + jit(delay), ev["t"]
+            elif kind == "trap":
+                exp.traps += 1
+            elif kind == "spawn":
+                seen.clear()
+                seen.append(ev["state"])
+            elif kind == "robot_action" and focus == "robot" and mode == "idle" and condition == "human":
+                s2 = ev["state_to"]
+                if s2 in seen:
+                    exp.noticed += 1
+                    mode, t_act = "take", ev["t"] + jit(p.reaction_s)
+                seen.append(s2)
+
+    handle(engine.start(0.0), 0.0)  # the first spawn may already call for help
+    end = duration_s
+    while not engine.finished:
+        due = [end, engine.next_tick_t]
+        if engine.stuck_until is not None:
+            due.append(engine.stuck_until)
+        if mode == "idle":
+            due.append(t_switch)
+            if focus == "cards":
+                due.append(t_flip)
+        if t_act is not None:
+            due.append(t_act)
+        t = max(min(due), engine.t)
+        handle(engine.advance(t), t)
+        if engine.finished:
+            break
+        if t_act is not None and t_act <= t + EPS:
+            if mode == "answer":
+                if not engine.alarm_active:
+                    back_to_cards(t)
+                else:
+                    handle(engine.human_action(key_for(engine.state), t), t)
+                    if engine.alarm_active:
+                        t_act = t + jit(p.key_interval_s)
+                    else:
+                        back_to_cards(t)
+            elif mode == "take":
+                handle(engine.human_toggle(t), t)
+                exp.interruptions += 1
+                mode, t_act, drive_start, drive_actions = "drive", t + jit(p.key_interval_s), t, 0
+            elif mode == "drive":
+                if engine.stuck:
+                    t_act = engine.stuck_until + jit(p.reaction_s)
+                elif accurate[engine.state] or drive_actions >= MAX_DRIVE_ACTIONS:
+                    handle(engine.human_toggle(t), t)
+                    back_to_cards(t)
+                else:
+                    handle(engine.human_action(key_for(engine.state), t), t)
+                    drive_actions += 1
+                    t_act = t + jit(p.key_interval_s)
+            continue
+        if mode == "idle" and t_switch <= t + EPS:
+            if focus == "cards":
+                set_focus("robot", t)
+                t_switch = t + dwell(True)
+            else:
+                set_focus("cards", t)
+                t_switch = t + dwell(False)
+                t_flip = t + jit(p.flip_interval_s)
+            continue
+        if mode == "idle" and focus == "cards" and t_flip <= t + EPS:
+            player.play(t)
+            t_flip = t + jit(p.flip_interval_s)
+    cards.advance(engine.t)
+    end_t = engine.t
+    if focus == "robot":
+        exp.robot_panel_s += end_t - focus_since
+    if mode in ("answer", "drive", "take"):
+        exp.driving_s += end_t - drive_start
+    exp.targets_found = engine.stats.targets_found
+    exp.matches = cards.matches
+    return exp
+
+
+# ---- surveys ------------------------------------------------------------
+
+def _tlx_value(x: float) -> float:
+    from .surveys import TLX_STEP
+
+    return float(min(100, max(0, TLX_STEP * round(x / TLX_STEP))))
+
+
+def tlx_answers(p: Participant, exp: Experience, rng: np.random.Generator) -> dict[str, float]:
+    """The six NASA-TLX ratings from the round's experienced workload."""
+    load = exp.robot_panel_s / exp.duration_s
+    drive = exp.driving_s / exp.duration_s
+    per_min = exp.interruptions / (exp.duration_s / 60.0)
+    b = p.tlx_base
+    raw = {
+        "mental": b + 55 * load + 1.5 * per_min,
+        "physical": 0.4 * b + 30 * drive,
+        "temporal": b + 35 * load + 1.0 * per_min,
+        "performance": 0.7 * b + 30 * load + 4 * exp.traps,
+        "effort": b + 50 * load + 1.5 * per_min,
+        "frustration": 0.6 * b + 25 * load + 4 * exp.traps + 1.0 * per_min,
+    }
+    return {k: _tlx_value(v + rng.normal(0, 6)) for k, v in raw.items()}
+
+
+def sus_answers(p: Participant, exp: Experience, rng: np.random.Generator) -> list[int]:
+    """Ten SUS answers (1-5) from the round's experienced workload."""
+    load = exp.robot_panel_s / exp.duration_s
+    per_min = exp.interruptions / (exp.duration_s / 60.0)
+    u = min(100.0, max(0.0, p.sus_base - 45 * load - 1.5 * per_min - 2 * exp.traps + rng.normal(0, 4)))
+    items = []
+    for k in range(10):
+        agree = 1 + 4 * u / 100 + rng.normal(0, 0.5)  # odd items: agreeing is good
+        v = agree if k % 2 == 0 else 6 - agree
+        items.append(int(min(5, max(1, round(v)))))
+    return items
+
+
+def final_answers(by_condition: dict[str, tuple[dict, Experience]], rng: np.random.Generator) -> dict[str, Any]:
+    """Forced choices from the two rounds as experienced, plus demographics."""
+    from .surveys import AGE_RANGES, GAMING
+
+    def pick(key) -> str:
+        a, b = key("robot"), key("human")
+        if a == b:
+            return ("robot", "human")[int(rng.integers(2))]
+        return "robot" if a > b else "human"
+
+    effort = pick(lambda c: by_condition[c][0]["mental"] + by_condition[c][0]["effort"])
+    smart = pick(lambda c: by_condition[c][1].targets_found - 2 * by_condition[c][1].traps)
+    return {
+        "more_effort": effort,
+        "more_intelligent": smart,
+        "age_range": AGE_RANGES[int(rng.integers(len(AGE_RANGES) - 1))],
+        "gaming": GAMING[int(rng.integers(len(GAMING) - 1))],
+        "free_text": "synthetic participant (handover pilot)",
+    }
+
+
+# ---- the protocol -------------------------------------------------------
+
+def participant_id(k: int, n: int) -> str:
+    """SIM01, SIM02, ... (wide enough for n)."""
+    return f"SIM{k:0{max(2, len(str(n)))}d}"
+
+
+def pilot_time(k: int, seconds: float) -> str:
+    """Deterministic ISO-8601 stamp: participant k's start plus simulated seconds."""
+    return (PILOT_EPOCH + timedelta(hours=k, seconds=round(seconds))).isoformat(timespec="seconds")
+
+
+@dataclass
+class PilotResult:
+    """One simulated participant's run."""
+
+    participant: str
+    """Its id."""
+    path: Path | None
+    """The session record written (None when not written)."""
+    record: dict[str, Any] = field(repr=False)
+    """The session record."""
+
+
+def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | Path | None,
+                    durable: bool = False) -> PilotResult:
+    """Participant k (1-based) of n through the protocol; writes its log when sessions_dir is given."""
+    from .cards import CardGame
+    from .controllers import make_controller
+    from .round import RoundEngine
+    from .study import condition_order
+
+    pid = participant_id(k, n)
+    order = condition_order(pid, cfg.order)
+    params_rng, *round_rngs, survey_rng = np.random.default_rng(np.random.SeedSequence([seed, k])).spawn(4)
+    p = draw_participant(params_rng)
+    world = policy.world()
+    log = None
+    if sessions_dir is not None:
+        from .session import SessionLog
+
+        log = SessionLog.create(sessions_dir, pid, cfg, policy.layout, policy.info(), order, pilot=True,
+                                durable=durable, sync_interval_s=0)
+        log.note("synthetic", model_version=MODEL_VERSION, seed=seed, params=asdict(p))
+    record_rounds = []
+    by_condition: dict[str, tuple[dict, Experience]] = {}
+    clock = 0.0
+    for index, condition in enumerate(order):
+        engine_rng, cards_rng, behave_rng = round_rngs[index].spawn(3)
+        controller = make_controller(condition, policy=policy, **cfg.controller_params(condition))
+        sink: Callable | None = None
+        events: list[dict] = []
+        if log is not None:
+            log.start_round(index, condition, controller)
+            sink = log.event
+        else:
+            sink = events.append
+        engine = RoundEngine(world, policy.env, policy.actions, controller, cfg.round_config(), engine_rng,
+                             on_event=sink, optimal=policy.optimal)
+        cards = CardGame(cfg.card_pairs, cards_rng, cfg.card_flip_back_s, on_event=sink)
+        exp = simulate_round(engine, cards, condition, p, policy.accurate, policy.optimal, behave_rng, cfg.round_s)
+        tlx = tlx_answers(p, exp, survey_rng)
+        sus = sus_answers(p, exp, survey_rng)
+        by_condition[condition] = (tlx, exp)
+        if log is not None:
+            log.end_round(engine.stats, cards.matches, cfg.round_s)
+            log.record_surveys(index, tlx, sus)
+        else:
+            record_rounds.append((index, condition, controller.describe(), engine.stats, cards.matches, events, tlx, sus))
+        clock += cfg.round_s + SURVEY_S
+    final = final_answers(by_condition, survey_rng)
+    synthetic = {
+        "model_version": MODEL_VERSION,
+        "note": "SYNTHETIC participant generated by `handover pilot`; not human data",
+        "seed": seed,
+        "participant_number": k,
+        "params": asdict(p),
+        "experienced": {c: asdict(e) for c, (_, e) in by_condition.items()},
+    }
+    if log is None:
+        return PilotResult(pid, None, _record_in_memory(pid, cfg, policy, order, record_rounds, final, synthetic, k, clock))
+    log.record_final_survey(final)
+    path = log.close()
+    # Fixed-epoch stamps make the record reproducible; written through the writer's own atomic path.
+    from .session import write_json_atomic
+
+    log.data["started_at"] = pilot_time(k, 0)
+    log.data["finished_at"] = pilot_time(k, clock)
+    log.data["synthetic"] = synthetic
+    write_json_atomic(path, log.data)
+    return PilotResult(pid, path, log.data)
+
+
+def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, clock) -> dict[str, Any]:
+    """The same record as SessionLog writes, without files (benchmarks, quick checks)."""
+    from . import __version__
+    from .surveys import sus_record, tlx_record
+
+    out_rounds = []
+    for index, condition, controller, stats, matches, events, tlx, sus in rounds:
+        s = stats.to_dict()
+        out_rounds.append({
+            "index": index, "condition": condition, "controller": controller, "duration_s": float(cfg.round_s),
+            **{key: int(s[key]) for key in ("targets_found", "traps")}, "matches": int(matches),
+            **{key: int(s[key]) for key in ("handovers", "alarms", "robot_actions", "human_actions")},
+            "response_latency_s": [float(x) for x in s["response_latency_s"]],
+            "tlx": tlx_record(tlx), "sus": sus_record(sus), "events": events,
+        })
+    lay = policy.layout.to_dict()
+    return {
+        "schema": 1, "participant": pid, "pilot": True, "complete": True,
+        "started_at": pilot_time(k, 0), "finished_at": pilot_time(k, clock), "app_version": __version__,
+        "config": cfg.to_dict(), "layout": {key: lay[key] for key in ("name", "map", "start_heading")},
+        "policy": policy.info(), "condition_order": list(order), "rounds": out_rounds,
+        "final_survey": final, "synthetic": synthetic,
+    }
+
+
+def study_policy(cfg, progress=None, cache=None):
+    """The trained policy of a study config (cached per layout, seed and episodes)."""
+    from dataclasses import replace
+
+    from .config import Settings
+    from .layout import load_layout
+    from .policyfile import cached_policy
+    from .resources import resolve_layout
+
+    layout = load_layout(resolve_layout(cfg.layout))
+    base = Settings()
+    settings = replace(base, train=replace(base.train, episodes=cfg.episodes))
+    return cached_policy(layout, cfg.seed, settings, progress=progress, cache=cache)
+
+
+def run_pilot(n: int, policy, cfg, seed: int = 0, sessions_dir: str | Path | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
+    """n participants, one after the other; sessions_dir None keeps the records in memory."""
+    if sessions_dir is not None:
+        from .errors import InputError
+        from .session import session_paths
+
+        clash = [pid for pid in (participant_id(k, n) for k in range(1, n + 1))
+                 if any(q.exists() for q in session_paths(sessions_dir, pid))]
+        if clash:
+            raise InputError(sessions_dir, f"already holds session {clash[0]}"
+                             f"{f' and {len(clash) - 1} more' if len(clash) > 1 else ''}; pilot sessions are never "
+                             "overwritten, use another --sessions-dir")
+    out = []
+    for k in range(1, n + 1):
+        out.append(run_participant(k, n, policy, cfg, seed, sessions_dir))
+        if progress is not None:
+            progress(k, n)
+    return out
