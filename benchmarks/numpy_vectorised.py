@@ -1,4 +1,10 @@
-"""Vectorised tabular Q-learning over a batch of environments.
+"""Benchmark-only: Q-learning vectorised with numpy across a batch of environments.
+
+Kept to measure the design choice in core/train.py: one numpy operation per
+step over all environments was the first implementation; it reached 0.6-1.1 M steps/s here
+(bench_engine.py prints it), a third of the target or less, so the engine compiles its
+per-step kernel with numba instead. Same algorithm and bookkeeping, but it
+draws its random numbers differently, so its tables differ from the engine's.
 
 All environments of a batch share the layout's transition table and differ in
 goal and trap; each runs its own episodes, so one loop iteration advances one
@@ -15,8 +21,8 @@ from typing import Callable
 
 import numpy as np
 
-from .config import Settings
-from .world import EnvSpec, World
+from core.config import Settings
+from core.world import EnvSpec, World
 
 Progress = Callable[[int, int], None]
 """progress(done, total) callback; done/total count episodes over the batch."""

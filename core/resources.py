@@ -38,7 +38,16 @@ def resolve_layout(name_or_path: str | Path | None) -> Path:
     p = Path(name_or_path)
     if p.exists() or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
         return p
-    for cand in sorted(layouts_dir().glob("*.yaml")):
+    shipped = sorted(layouts_dir().glob("*.yaml"))
+    for cand in shipped:
         if cand.stem == str(name_or_path):
             return cand
+    for cand in shipped:  # the layout's own `name:` works too
+        try:
+            head = cand.read_text(encoding="utf-8")
+        except OSError:
+            continue
+        for line in head.splitlines():
+            if line.startswith("name:") and line.split(":", 1)[1].split("#")[0].strip() == str(name_or_path):
+                return cand
     return p

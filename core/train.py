@@ -5,8 +5,8 @@ the values the previous one wrote), so the batch of environments is spread
 over cores while each environment runs a compiled per-step kernel. The same
 kernel function, interpreted by CPython, is the straightforward per-step loop
 the benchmark compares against (``train_env_reference``); a numpy version
-vectorised across environments reached only about 1.1 M steps/s here, a
-third of the target (benchmarks/numpy_vectorised.py, README "Performance").
+vectorised across environments reached only 0.6-1.1 M steps/s here, a
+third of the target or less (benchmarks/bench_engine.py prints both).
 
 Bookkeeping (paper III-C): per-episode visit counts, a Welford running
 mean/variance of every Q(s, a) stream, and a ring buffer of the last N values
