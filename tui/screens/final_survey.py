@@ -1,0 +1,120 @@
+"""The final survey: two forced choices between the rounds, demographics, free text.
+
+The forced choices are asked as "first round" / "second round" (with a
+one-line reminder of each round), and stored by condition ("robot" for the
+robot-initiated round, "human" for the human-initiated one), as the log and
+the analysis expect.
+"""
+
+from __future__ import annotations
+
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.screen import Screen
+from textual.widgets import Button, Footer, Label, RadioButton, RadioSet, Static, TextArea
+
+from core.surveys import AGE_RANGES, FINAL_QUESTIONS, GAMING, validate_final_survey
+
+from ._buttons import MouseButton
+
+REMINDER = {
+    "robot": "the robot called you with an alarm when unsure",
+    "human": "you took control yourself with Space",
+}
+ORDINALS = ("First", "Second")
+
+
+class FinalSurveyScreen(Screen[dict]):
+    """Dismisses with {"more_effort", "more_intelligent", "age_range", "gaming", "free_text"}."""
+
+    BINDINGS = [
+        Binding("ctrl+s", "submit", "Submit"),
+        Binding("tab", "app.focus_next", "Next question"),
+        Binding("shift+tab", "app.focus_previous", "Previous question"),
+    ]
+
+    def __init__(self, condition_order: list[str], **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.condition_order = list(condition_order)
+        self.error = ""
+
+    def _round_choices(self) -> list[RadioButton]:
+        return [
+            RadioButton(f"{ORDINALS[i]} round ({REMINDER.get(c, c)})")
+            for i, c in enumerate(self.condition_order)
+        ]
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="final-form", classes="survey"):
+            yield Static(
+                "[b]Last questions[/b]\nUp/Down pick an answer, Space or Enter confirms it, "
+                "Tab moves to the next question. Ctrl+S submits.",
+                classes="survey-title",
+            )
+            with VerticalScroll(classes="survey-body"):
+                yield Label(FINAL_QUESTIONS["more_effort"]["question"], classes="final-question")
+                with RadioSet(id="more_effort", classes="final-choice"):
+                    yield from self._round_choices()
+                yield Label(FINAL_QUESTIONS["more_intelligent"]["question"], classes="final-question")
+                with RadioSet(id="more_intelligent", classes="final-choice"):
+                    yield from self._round_choices()
+                yield Label(FINAL_QUESTIONS["age_range"]["question"], classes="final-question")
+                with RadioSet(id="age_range", classes="final-choice"):
+                    for label in AGE_RANGES:
+                        yield RadioButton(label)
+                yield Label(FINAL_QUESTIONS["gaming"]["question"], classes="final-question")
+                with RadioSet(id="gaming", classes="final-choice"):
+                    for label in GAMING:
+                        yield RadioButton(label)
+                yield Label(FINAL_QUESTIONS["free_text"]["question"], classes="final-question")
+                yield TextArea(id="free_text", classes="final-text")
+            with Horizontal(classes="survey-actions"):
+                yield Static("", id="final-message", classes="survey-message")
+                yield MouseButton("Submit (Ctrl+S)", id="final-submit", variant="primary")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one("#more_effort", RadioSet).focus()
+
+    def answers(self) -> dict[str, str | None]:
+        """Current answers, None where a choice is still open."""
+
+        def picked(name: str, values) -> str | None:
+            index = self.query_one(f"#{name}", RadioSet).pressed_index
+            return values[index] if index >= 0 else None
+
+        return {
+            "more_effort": picked("more_effort", self.condition_order),
+            "more_intelligent": picked("more_intelligent", self.condition_order),
+            "age_range": picked("age_range", AGE_RANGES),
+            "gaming": picked("gaming", GAMING),
+            "free_text": self.query_one("#free_text", TextArea).text.strip(),
+        }
+
+    @on(RadioSet.Changed)
+    def _changed(self, event: RadioSet.Changed) -> None:
+        event.radio_set.remove_class("-invalid")
+
+    @on(Button.Pressed, "#final-submit")
+    def _pressed(self) -> None:
+        self.action_submit()
+
+    def action_submit(self) -> None:
+        answers = self.answers()
+        missing = [name for name, value in answers.items() if value is None]
+        if missing:
+            titles = {
+                "more_effort": "mental effort",
+                "more_intelligent": "more intelligent",
+                "age_range": "age range",
+                "gaming": "video games",
+            }
+            for name in missing:
+                self.query_one(f"#{name}", RadioSet).add_class("-invalid")
+            self.error = "Still to answer: " + ", ".join(titles[n] for n in missing) + "."
+            self.query_one("#final-message", Static).update(self.error)
+            self.query_one(f"#{missing[0]}", RadioSet).focus()
+            return
+        self.dismiss(validate_final_survey(answers))

@@ -1,0 +1,91 @@
+"""First screen: who the participant is and the order of the two conditions."""
+
+from __future__ import annotations
+
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Center, Vertical
+from textual.screen import Screen
+from textual.widgets import Button, Footer, Static
+
+from ._buttons import MouseButton
+
+CONDITION_NAMES = {
+    "robot": "robot-initiated (the robot raises an alarm when it is unsure)",
+    "human": "human-initiated (you take over with Space when you want)",
+}
+
+
+class StartScreen(Screen[bool]):
+    """Shows the participant id, condition order and settings; Enter begins."""
+
+    BINDINGS = [
+        Binding("enter", "begin", "Begin"),
+        Binding("q", "app.quit_study", "Quit"),
+    ]
+
+    def __init__(
+        self,
+        participant: str,
+        condition_order: list[str],
+        *,
+        pilot: bool = False,
+        order_source: str = "counterbalanced",
+        details: list[str] | None = None,
+        resume_at: int | None = None,
+        **kwargs,
+    ) -> None:
+        super().__init__(**kwargs)
+        self.participant = participant
+        self.condition_order = list(condition_order)
+        self.pilot = pilot
+        self.order_source = order_source
+        self.details = details or []
+        self.resume_at = resume_at
+        self.ready = False
+        self.status = "Preparing ..."
+        """True once the policy and the session log are ready; Begin waits for it."""
+
+    def compose(self) -> ComposeResult:
+        lines = [f"[b]Participant[/b]  {self.participant}" + ("   [reverse] PILOT [/reverse]" if self.pilot else "")]
+        lines.append(f"[b]Condition order[/b] ({self.order_source})")
+        for i, cond in enumerate(self.condition_order):
+            mark = ""
+            if self.resume_at is not None and i < self.resume_at:
+                mark = "  (done)"
+            lines.append(f"  Round {i + 1}: {CONDITION_NAMES.get(cond, cond)}{mark}")
+        lines.extend(self.details)
+        if self.resume_at is not None:
+            lines.append("")
+            lines.append(f"[b]Resuming[/b] at round {self.resume_at + 1}.")
+        with Center():
+            with Vertical(id="start-box", classes="panel-box"):
+                yield Static("[b]Supervising a robot while playing a memory game[/b]", classes="box-title")
+                yield Static("\n".join(lines), id="start-info")
+                yield Static("Preparing ...", id="start-status")
+                yield Static("Press Enter (or the button) when the participant is ready.", classes="hint")
+                yield MouseButton("Begin", id="begin", variant="primary", disabled=True)
+        yield Footer()
+
+    def set_status(self, text: str, ready: bool) -> None:
+        """Show what is being prepared; Begin works once ready."""
+        self.ready = ready
+        self.status = text
+        if self.is_mounted:
+            self._apply_status()
+
+    def on_mount(self) -> None:
+        self._apply_status()
+
+    def _apply_status(self) -> None:
+        self.query_one("#start-status", Static).update(self.status)
+        button = self.query_one("#begin", MouseButton)
+        button.disabled = not self.ready
+
+    @on(Button.Pressed, "#begin")
+    def action_begin(self) -> None:
+        if not self.ready:
+            self.notify("Still preparing; one moment.")
+            return
+        self.dismiss(True)

@@ -1,0 +1,410 @@
+"""The study flow: start, onboarding and practice, two rounds with surveys, final survey, end.
+
+StudyApp only orchestrates; every answer and every round event goes through
+`core.session.SessionLog` the moment it exists (a JSONL journal, flushed at
+once, plus an atomically rewritten JSON record), so quitting, Ctrl+C or a
+closed terminal lose nothing and `handover study --resume P07` continues at
+the next round boundary. What comes next is always read from
+`SessionLog.pending`, so a fresh session and a resumed one follow one path.
+
+Tests drive it headless: pass `policy=` (no training), `clock=` (a fake round
+clock) and `autotick=False`, then call the round screen's `tick(t)`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from textual import on, work
+from textual.app import App
+from textual.binding import Binding
+from textual.message import Message
+
+from core.controllers import make_controller
+from core.errors import InputError
+from core.round import RoundEngine
+from core.cards import CardGame
+from core.session import SessionLog
+
+from .screens.end import EndScreen
+from .screens.final_survey import FinalSurveyScreen
+from .screens.onboarding import OnboardingScreen, PracticeScreen
+from .screens.round import RoundResult, RoundScreen
+from .screens.start import StartScreen
+from .screens.sus import SusScreen
+from .screens.tlx import TlxScreen
+from .widgets.supervision import WIDGETS_TCSS
+
+BELL_SPACING_S = 0.25
+"""Seconds between the bells of one alarm (terminals merge bells rung at once)."""
+
+# Streams of the seeded draws: one per round and purpose, so that a resumed
+# round replays the same spawns and deals as the interrupted one would have.
+STREAM_ENGINE, STREAM_CARDS = 1, 2
+PRACTICE_INDEX = 100
+
+
+def policy_settings(config: Any):
+    """The training settings of a study's policy (its episodes, defaults otherwise)."""
+    from core.config import HandoverConfig, Settings, TrainConfig
+
+    return Settings(
+        train=replace(TrainConfig(), episodes=int(config.episodes)),
+        handover=HandoverConfig(fraction=float(config.handover_fraction)),
+    )
+
+
+def resume_hint(participant: str, sessions_dir: str | Path) -> str:
+    """The command that continues a session."""
+    folder = str(sessions_dir)
+    extra = "" if folder in ("sessions", "sessions/") else f" --sessions-dir {folder}"
+    return f"handover study --resume {participant}{extra}"
+
+
+class StudyApp(App[int]):
+    """One participant's session, from the start screen to the end screen."""
+
+    CSS_PATH = [WIDGETS_TCSS, "study.tcss"]
+    TITLE = "handover study"
+    BINDINGS = [
+        Binding("ctrl+q", "quit_study", "Quit (resumable)", priority=True),
+        Binding("ctrl+c", "quit_study", "Quit", show=False, priority=True),
+    ]
+
+    @dataclass
+    class TrainingProgress(Message):
+        """Episodes trained so far (posted from the training thread)."""
+
+        done: int
+        total: int
+
+    @dataclass
+    class PolicyReady(Message):
+        """The policy is trained or loaded."""
+
+        policy: Any
+
+    @dataclass
+    class PolicyFailed(Message):
+        """Training or loading failed with a one-line error."""
+
+        error: str
+
+    def __init__(
+        self,
+        *,
+        config: Any,
+        layout: Any,
+        participant: str,
+        condition_order: list[str],
+        sessions_dir: str | Path = "sessions",
+        pilot: bool = False,
+        order_source: str = "counterbalanced",
+        policy: Any = None,
+        load_policy: Callable[[Callable[[int, int], None]], Any] | None = None,
+        log: SessionLog | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        autotick: bool = True,
+        log_options: dict | None = None,
+        show_heatmap: bool = True,
+        mono: bool = False,
+    ) -> None:
+        super().__init__()
+        self.config = config
+        self.layout_ = layout
+        self.participant = participant
+        self.condition_order = list(condition_order)
+        self.sessions_dir = Path(sessions_dir)
+        self.pilot = pilot
+        self.order_source = order_source
+        self.policy = policy
+        self.load_policy = load_policy
+        self.session: SessionLog | None = log
+        """The session log; created once the policy is ready (its hash goes in the header)."""
+        self.resumed = log is not None
+        self.clock = clock
+        self.autotick = autotick
+        self.log_options = dict(log_options or {})
+        self.show_heatmap = show_heatmap
+        self.mono = mono
+        self.exit_message: str | None = None
+        """One line the CLI prints after the app ends (where the log is, how to resume)."""
+        self.alarms_rung = 0
+        """Alarms signalled through `alarm()` (bell + visible alert)."""
+        self.bells_rung = 0
+        """Terminal bells scheduled by those alarms."""
+        self.stage = "start"
+        """Where the flow is: start, onboarding, practice, round, tlx, sus, final_survey, end."""
+        self.round_results: dict[int, RoundResult] = {}
+        self._tlx: dict | None = None
+        self._start: StartScreen | None = None
+
+    # ---- start and policy ---------------------------------------------
+
+    def on_mount(self) -> None:
+        resume_at = None
+        if self.session is not None:
+            step = self.session.pending
+            resume_at = step[1] if len(step) > 1 else len(self.condition_order)
+        details = [
+            f"[b]Rounds[/b]  {self.config.round_s:g} s each; robot acts {self.config.action_rate_hz:g}/s; "
+            f"metric {self.config.metric}, flagged fraction {self.config.handover_fraction:g}",
+            f"[b]Layout[/b]  {self.layout_.name}; seed {self.config.seed}",
+        ]
+        self._start = StartScreen(
+            self.participant,
+            self.condition_order,
+            pilot=self.pilot,
+            order_source=self.order_source,
+            details=details,
+            resume_at=resume_at,
+        )
+        self.push_screen(self._start, self._after_start)
+        if self.policy is not None:
+            self._policy_ready(self.policy)
+        elif self.load_policy is not None:
+            self._start.set_status("Preparing the robot's policy ...", ready=False)
+            self._train()
+        else:
+            raise RuntimeError("StudyApp needs policy= or load_policy=")
+
+    @work(thread=True, exclusive=True, group="policy")
+    def _train(self) -> None:
+        last = [-1]
+
+        def progress(done: int, total: int) -> None:
+            percent = int(100 * done / max(total, 1))
+            if percent != last[0]:
+                last[0] = percent
+                self.post_message(self.TrainingProgress(done, total))
+
+        try:
+            policy = self.load_policy(progress)
+        except InputError as exc:
+            self.post_message(self.PolicyFailed(str(exc)))
+            return
+        self.post_message(self.PolicyReady(policy))
+
+    @on(TrainingProgress)
+    def _progress(self, message: TrainingProgress) -> None:
+        if self._start is not None:
+            self._start.set_status(
+                f"Training the robot's policy: {message.done:,} of {message.total:,} episodes", ready=False
+            )
+
+    @on(PolicyReady)
+    def _ready_message(self, message: PolicyReady) -> None:
+        self._policy_ready(message.policy)
+
+    @on(PolicyFailed)
+    def _failed(self, message: PolicyFailed) -> None:
+        self._fail(message.error)
+
+    def _policy_ready(self, policy: Any) -> None:
+        self.policy = policy
+        try:
+            if self.session is None:
+                self.session = SessionLog.create(
+                    self.sessions_dir,
+                    self.participant,
+                    self.config,
+                    self.layout_,
+                    policy.info(),
+                    self.condition_order,
+                    pilot=self.pilot,
+                    **self.log_options,
+                )
+            else:
+                logged = (self.session.data.get("policy") or {}).get("sha256")
+                if logged and logged != policy.sha256:
+                    raise InputError(
+                        self.session.journal_path,
+                        "the policy trained now differs from the one this session started with "
+                        f"({policy.sha256[:12]} vs {logged[:12]}); same config, seed and version needed",
+                    )
+        except InputError as exc:
+            self._fail(str(exc))
+            return
+        if self._start is not None:
+            self._start.set_status(f"Policy ready (accuracy {policy.accuracy:.1%}). Log: {self.session.json_path}", ready=True)
+
+    def _fail(self, error: str) -> None:
+        self.exit_message = f"handover: error: {error}"
+        if self.session is not None:
+            self.session.close()
+        self.exit(2, return_code=2)
+
+    # ---- the flow -----------------------------------------------------
+
+    def _after_start(self, _: bool | None = None) -> None:
+        self._start = None
+        fresh = not self.resumed and self.session.pending == ("round", 0)
+        if fresh:
+            self.stage = "onboarding"
+            self.session.note("onboarding_start")
+            self.push_screen(OnboardingScreen(self.config, self.condition_order), self._after_onboarding)
+        else:
+            self._next()
+
+    def _after_onboarding(self, _: bool | None = None) -> None:
+        self.stage = "practice"
+        self.session.note("practice_start")
+        condition = self.condition_order[0] if self.config.practice_controller not in ("robot", "human") else self.config.practice_controller
+        self._practice_engines = 0
+        cards = CardGame(self.config.card_pairs, self._rng(STREAM_CARDS, PRACTICE_INDEX), self.config.card_flip_back_s)
+        self.push_screen(
+            PracticeScreen(
+                self._practice_engine,
+                condition,
+                cards=cards,
+                policy=self.policy,
+                title="Practice",
+                **self._screen_options(),
+            ),
+            self._after_practice,
+        )
+
+    def _practice_engine(self, condition: str) -> RoundEngine:
+        self._practice_engines += 1
+        return self._engine(condition, PRACTICE_INDEX + self._practice_engines, practice=True, on_event=None)
+
+    def _after_practice(self, result: RoundResult | None) -> None:
+        if result is not None:
+            self.session.note(
+                "practice_end",
+                duration_s=round(result.duration_s, 3),
+                matches=result.matches,
+                human_actions=int(result.stats.human_actions),
+            )
+        self._next()
+
+    def _next(self) -> None:
+        step = self.session.pending
+        if step[0] == "round":
+            self._play_round(step[1])
+        elif step[0] == "surveys":
+            self._surveys(step[1])
+        elif step[0] == "final_survey":
+            self.stage = "final_survey"
+            self.push_screen(FinalSurveyScreen(self.condition_order), self._after_final)
+        else:
+            self._finish()
+
+    def _play_round(self, index: int) -> None:
+        self.stage = "round"
+        condition = self.condition_order[index]
+        engine = self._engine(condition, index, practice=False, on_event=self.session.event)
+        cards = CardGame(
+            self.config.card_pairs, self._rng(STREAM_CARDS, index), self.config.card_flip_back_s, on_event=self.session.event
+        )
+        self.session.start_round(index, condition, engine.controller)
+        title = f"Round {index + 1} of {len(self.condition_order)}"
+        screen = RoundScreen(engine, cards, self.policy, title=title, condition=condition, **self._screen_options())
+        self.push_screen(screen, lambda result: self._after_round(index, result))
+
+    def _after_round(self, index: int, result: RoundResult | None) -> None:
+        if result is None:
+            return
+        self.round_results[index] = result
+        self.session.end_round(result.stats, result.matches, duration_s=result.duration_s)
+        self._next()
+
+    def _surveys(self, index: int) -> None:
+        self.stage = "tlx"
+        self.push_screen(TlxScreen(index + 1), lambda tlx: self._after_tlx(index, tlx))
+
+    def _after_tlx(self, index: int, tlx: dict | None) -> None:
+        if tlx is None:
+            return
+        self._tlx = tlx
+        # Journalled at once; the record gets it together with the SUS answers.
+        self.session.note("tlx_answered", index=index, tlx=tlx)
+        self.stage = "sus"
+        self.push_screen(SusScreen(index + 1), lambda sus: self._after_sus(index, sus))
+
+    def _after_sus(self, index: int, sus: dict | None) -> None:
+        if sus is None or self._tlx is None:
+            return
+        self.session.record_surveys(index, self._tlx, sus["items"])
+        self._tlx = None
+        self._next()
+
+    def _after_final(self, answers: dict | None) -> None:
+        if answers is None:
+            return
+        self.session.record_final_survey(answers)
+        self._next()
+
+    def _finish(self) -> None:
+        self.stage = "end"
+        path = self.session.close()
+        self.exit_message = f"session {self.participant} complete: {path}"
+        self.push_screen(EndScreen(self.session.data["rounds"], str(path), pilot=self.pilot))
+
+    # ---- pieces -------------------------------------------------------
+
+    def _rng(self, stream: int, index: int) -> np.random.Generator:
+        return np.random.default_rng([int(self.config.seed), stream, index])
+
+    def _engine(self, condition: str, index: int, *, practice: bool, on_event) -> RoundEngine:
+        controller = make_controller(condition, policy=self.policy, **self.config.controller_params(condition))
+        return RoundEngine(
+            self.policy.world(),
+            self.policy.env,
+            self.policy.actions,
+            controller,
+            self.config.round_config(practice=practice),
+            self._rng(STREAM_ENGINE, index),
+            on_event=on_event,
+            optimal=self.policy.optimal,
+        )
+
+    def _screen_options(self) -> dict:
+        return {
+            "clock": self.clock,
+            "autotick": self.autotick,
+            "metric": self.config.metric,
+            "fraction": self.config.handover_fraction,
+            "show_heatmap": self.show_heatmap,
+            "mono": self.mono,
+        }
+
+    def alarm(self, beeps: int) -> None:
+        """The robot asks for help: `beeps` terminal bells and a visible alert."""
+        self.alarms_rung += 1
+        self.bells_rung += int(beeps)
+        for i in range(int(beeps)):
+            if i == 0:
+                self.bell()
+            else:
+                self.set_timer(i * BELL_SPACING_S, self.bell)
+        self.notify("The robot needs your help: give it one action (← → ↑).", title="ALARM", severity="warning", timeout=2)
+
+    # ---- leaving --------------------------------------------------------
+
+    def action_quit_study(self) -> None:
+        """Quit; an unfinished session keeps its journal and can be resumed."""
+        if self.stage == "end" or self.session is None:
+            self.exit(0, return_code=0)
+            return
+        step = self.session.pending
+        mid_round = self.session.round_in_progress is not None
+        path = self.session.journal_path
+        self.session.close()
+        where = f"during round {step[1] + 1}" if mid_round else f"before {step[0].replace('_', ' ')}" + (
+            f" of round {step[1] + 1}" if len(step) > 1 else ""
+        )
+        self.exit_message = (
+            f"session {self.participant} stopped {where}; every event so far is in {path}. "
+            f"Resume with: {resume_hint(self.participant, self.sessions_dir)}"
+        )
+        self.exit(1, return_code=1)
+
+    def on_unmount(self) -> None:
+        # The app can also end through an exception or a signal: never leave the journal open.
+        if self.session is not None and self.stage != "end":
+            self.session.close()
