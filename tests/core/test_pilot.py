@@ -1,0 +1,137 @@
+"""core.pilot: simulated participants through the whole protocol."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from core import pilot
+from core.analysis import analyze_paths, parse_session
+from core.config import Settings
+from core.errors import InputError
+from core.layout import load_layout
+from core.policyfile import train_policy
+from core.resources import default_layout_path
+from core.session import validate_session
+from core.study import StudyConfig
+
+CFG = StudyConfig(round_s=30.0, episodes=800)
+
+
+@pytest.fixture(scope="module")
+def policy():
+    # A short training run: a weak policy, so the robot loops, alarms and gets driven a lot.
+    s = Settings()
+    return train_policy(load_layout(default_layout_path()), 3, replace(s, train=replace(s.train, episodes=800)))
+
+
+@pytest.fixture(scope="module")
+def logs(policy, tmp_path_factory):
+    d = tmp_path_factory.mktemp("pilot")
+    results = pilot.run_pilot(4, policy, CFG, seed=11, sessions_dir=d)
+    return d, results
+
+
+def test_logs_are_valid_complete_pilot_sessions(logs):
+    d, results = logs
+    assert [r.participant for r in results] == ["SIM01", "SIM02", "SIM03", "SIM04"]
+    for r in results:
+        data = json.loads(r.path.read_text())
+        validate_session(data, r.path)
+        assert data["pilot"] is True and data["complete"] is True
+        assert data["synthetic"]["note"].startswith("SYNTHETIC")
+        assert set(data["synthetic"]["params"]) == set(pilot.Participant.__dataclass_fields__)
+        assert [x["condition"] for x in data["rounds"]] == data["condition_order"]
+        for rnd in data["rounds"]:
+            assert rnd["events"][0]["type"] == "round_start"
+            assert rnd["events"][-1]["type"] in ("round_end", "card_hide", "board_dealt", "card_flip")
+            assert any(e["type"] == "round_end" and e["t"] == CFG.round_s for e in rnd["events"])
+            assert rnd["tlx"]["score"] is not None and rnd["sus"]["score"] is not None
+        assert (d / f"{r.participant}.jsonl").exists()
+        rec = parse_session(data, r.path)
+        assert set(rec.rounds) == {"robot", "human"}
+    orders = [json.loads(r.path.read_text())["condition_order"] for r in results]
+    assert orders[0] == ["robot", "human"] and orders[1] == ["human", "robot"]  # counterbalanced by number
+
+
+def test_condition_behaviour(logs):
+    _, results = logs
+    for r in results:
+        rounds = {x["condition"]: x for x in r.record["rounds"]}
+        human, robot = rounds["human"], rounds["robot"]
+        assert human["alarms"] == 0 and human["response_latency_s"] == []
+        takes = [e for e in human["events"] if e["type"] == "take_control"]
+        assert human["handovers"] == len(takes)
+        # Every human action of the human-initiated round comes while holding control.
+        holding = False
+        for e in human["events"]:
+            if e["type"] in ("take_control", "return_control"):
+                holding = e["type"] == "take_control"
+            elif e["type"] == "human_action":
+                assert holding
+        # Robot-initiated: every answered alarm has a latency of at least a fraction of a second.
+        assert all(x > 0.05 for x in robot["response_latency_s"])
+        assert len(robot["response_latency_s"]) <= robot["human_actions"]
+        assert all(e["type"] not in ("take_control", "return_control") for e in robot["events"])
+    assert sum(x["alarms"] for r in results for x in r.record["rounds"]) >= 1
+    assert sum(x["handovers"] for r in results for x in r.record["rounds"] if x["condition"] == "human") >= 1
+
+
+def test_same_seed_same_records_byte_for_byte(policy, tmp_path):
+    a = pilot.run_pilot(3, policy, CFG, seed=5, sessions_dir=tmp_path / "a")
+    b = pilot.run_pilot(3, policy, CFG, seed=5, sessions_dir=tmp_path / "b")
+    for x, y in zip(a, b):
+        assert x.path.read_bytes() == y.path.read_bytes()
+    c = pilot.run_pilot(1, policy, CFG, seed=6, sessions_dir=tmp_path / "c")
+    assert c[0].path.read_bytes() != a[0].path.read_bytes()
+    assert json.loads(a[0].path.read_text())["started_at"] == pilot.pilot_time(1, 0)
+
+
+def test_in_memory_records_match_written_ones(policy, logs):
+    d, results = logs
+    mem = pilot.run_pilot(4, policy, CFG, seed=11, sessions_dir=None)
+    for m, r in zip(mem, results):
+        on_disk = json.loads(r.path.read_text())
+        assert m.record == json.loads(json.dumps(on_disk))
+        validate_session(m.record, "memory")
+
+
+def test_never_overwrites(policy, logs):
+    d, _ = logs
+    with pytest.raises(InputError, match="already holds session SIM01"):
+        pilot.run_pilot(2, policy, CFG, seed=11, sessions_dir=d)
+
+
+def test_analysis_leaves_pilots_out_unless_asked(logs):
+    d, _ = logs
+    with pytest.raises(InputError, match="4 pilot log"):
+        analyze_paths([d])
+    report, _ = analyze_paths([d], include_pilot=True)
+    assert report["sessions"] == 4 and report["pilot_included"] is True
+
+
+def test_participant_draws_are_seeded_and_in_range():
+    a = pilot.draw_participant(np.random.default_rng(1))
+    assert a == pilot.draw_participant(np.random.default_rng(1))
+    for k in range(50):
+        p = pilot.draw_participant(np.random.default_rng(k))
+        assert 0 < p.attention < 1 and 0 < p.reliance < 1 and 0 < p.error_rate < 1 and 0 < p.memory < 1
+        assert p.reaction_s > 0 and p.key_interval_s > 0 and p.flip_interval_s > 0 and p.loop_window >= 1
+
+
+def test_surveys_follow_workload():
+    p = pilot.draw_participant(np.random.default_rng(0))
+    calm = pilot.Experience(duration_s=120, robot_panel_s=5, driving_s=1, interruptions=1)
+    busy = pilot.Experience(duration_s=120, robot_panel_s=80, driving_s=40, interruptions=20)
+    rng = np.random.default_rng(0)
+    from core.surveys import sus_score, tlx_score
+
+    calm_tlx = np.mean([tlx_score(pilot.tlx_answers(p, calm, rng)) for _ in range(20)])
+    busy_tlx = np.mean([tlx_score(pilot.tlx_answers(p, busy, rng)) for _ in range(20)])
+    assert busy_tlx > calm_tlx + 20
+    calm_sus = np.mean([sus_score(pilot.sus_answers(p, calm, rng)) for _ in range(20)])
+    busy_sus = np.mean([sus_score(pilot.sus_answers(p, busy, rng)) for _ in range(20)])
+    assert calm_sus > busy_sus + 20
