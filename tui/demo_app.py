@@ -230,7 +230,8 @@ class DemoApp(App):
     def action_cycle_metric(self) -> None:
         if self.view is None:
             return
-        self.metric = METRICS[(METRICS.index(self.metric) + 1) % len(METRICS)] if self.metric in METRICS else METRICS[0]
+        names = list(METRICS)
+        self.metric = names[(names.index(self.metric) + 1) % len(names)] if self.metric in names else names[0]
         self.view.set_metric(self.metric)
         self._update_note()
 

@@ -1,0 +1,186 @@
+"""DemoApp under Pilot: key routing, handover, alarm, re-check, live tuning, training, CLI errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core.config import Settings, TrainConfig
+from core.layout import load_layout
+from core.policyfile import train_policy
+from core.resources import default_layout_path
+from tui.cli import main
+from tui.demo_app import DemoApp
+from tui.widgets import HeatmapView, SupervisionView
+
+SIZE = (160, 50)
+TINY = Settings(train=TrainConfig(episodes=60))
+
+
+@pytest.fixture(autouse=True)
+def _tmp_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="module")
+def layout():
+    return load_layout(default_layout_path())
+
+
+@pytest.fixture(scope="module")
+def policy(layout):
+    return train_policy(layout, 3, TINY)
+
+
+async def ready(app, pilot):
+    """Wait until the policy is in and the supervision view is mounted."""
+    for _ in range(200):
+        await pilot.pause(0.02)
+        if app.view is not None and app.view.is_mounted:
+            await pilot.pause()
+            return app.view
+    raise AssertionError("the demo never showed the supervision view")
+
+
+async def test_key_routing_robot_keys_vs_card_keys(policy, layout):
+    app = DemoApp(layout, policy=policy, controller="teleop", autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        view = await ready(app, pilot)
+        cards = view.cards
+        state = app.engine.state
+        await pilot.press("d", "s", "a", "w", "d", "enter")
+        assert app.engine.state == state and app.engine.stats.human_actions == 0
+        assert cards.flips == 1 and cards.cursor == (0, 1)
+        await pilot.press("l", "r", "f", "left", "right", "up")
+        assert app.engine.stats.human_actions == 6
+        assert cards.flips == 1 and cards.cursor == (0, 1)
+
+
+async def test_space_hands_over_under_the_human_controller(policy, layout):
+    app = DemoApp(layout, policy=policy, controller="human", autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await ready(app, pilot)
+        app.step()
+        assert app.engine.stats.robot_actions == 1 and app.engine.in_control == "robot"
+        await pilot.press("space")
+        assert app.engine.in_control == "human" and app.engine.stats.handovers == 1
+        state = app.engine.state
+        app.step()
+        app.step()
+        assert app.engine.stats.robot_actions == 1 and app.engine.state == state  # robot idles
+        await pilot.press("f")
+        assert app.engine.stats.human_actions == 1
+        await pilot.press("space")
+        assert app.engine.in_control == "robot"
+        app.step()
+        assert app.engine.stats.robot_actions == 2
+        assert "HUMAN" not in app.view.grid.line_text()[0]
+
+
+async def test_alarm_goes_through_the_app_alarm_method(policy, layout, monkeypatch):
+    calls = []
+    original = DemoApp.alarm
+
+    def spy(self, beeps):
+        calls.append(beeps)
+        original(self, beeps)
+
+    monkeypatch.setattr(DemoApp, "alarm", spy)
+    app = DemoApp(layout, policy=policy, controller="robot", fraction=0.9, autoplay=False, alarm_beeps=3)
+    async with app.run_test(size=SIZE) as pilot:
+        await ready(app, pilot)
+        for _ in range(200):
+            if app.engine.alarm_active:
+                break
+            app.step()
+        await pilot.pause()
+        assert app.engine.alarm_active
+        s = app.engine.stats
+        assert app.alarms_rung == len(calls) == s.alarms + s.alarm_repeats >= 1
+        assert set(calls) == {3}
+        # one action, then the robot re-checks the new state
+        unconfident = app.engine.controller.unconfident
+        await pilot.press("f")
+        await pilot.pause()
+        assert app.engine.stats.human_actions == 1
+        assert app.engine.alarm_active == bool(unconfident[app.engine.state])
+        assert app.alarms_rung == app.engine.stats.alarms + app.engine.stats.alarm_repeats
+
+
+async def test_metric_switch_and_fraction_keys(policy, layout):
+    app = DemoApp(layout, policy=policy, controller="robot", autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await ready(app, pilot)
+        heat = app.query_one(HeatmapView)
+        before = heat.line_text()
+        await pilot.press("m")
+        assert app.metric == heat.metric == app.engine.controller.metric == "count"
+        assert heat.line_text() != before
+        n = int(policy.evaluable.sum())
+        await pilot.press("plus", "plus")
+        assert app.fraction == pytest.approx(0.25)
+        assert heat.flagged_count == math.ceil(0.25 * n) == int(app.engine.controller.unconfident.sum())
+        await pilot.press("minus")
+        assert app.fraction == pytest.approx(0.20)
+        assert heat.flagged_count == math.ceil(0.20 * n)
+
+
+async def test_pause_and_single_step(policy, layout):
+    app = DemoApp(layout, policy=policy, controller="autonomous", autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await ready(app, pilot)
+        assert app.paused
+        ticks = app.engine.stats.ticks
+        await pilot.press("n", "full_stop")
+        assert app.engine.stats.ticks == ticks + 2
+        assert "PAUSED" in app.view.status.info.text()
+
+
+async def test_trains_with_progress_then_loads_from_cache(layout, tmp_path):
+    cache = tmp_path / "c"
+    app = DemoApp(layout, seed=1, settings=TINY, controller="autonomous", autoplay=False, cache_dir=cache)
+    async with app.run_test(size=SIZE) as pilot:
+        await ready(app, pilot)
+        first = app.policy
+    files = list(cache.glob("*.npz"))
+    assert len(files) == 1
+    mtime = files[0].stat().st_mtime_ns
+    app2 = DemoApp(layout, seed=1, settings=TINY, controller="autonomous", autoplay=False, cache_dir=cache)
+    async with app2.run_test(size=SIZE) as pilot:
+        await ready(app2, pilot)
+        assert app2.policy.sha256 == first.sha256
+        assert np.array_equal(app2.policy.actions, first.actions)
+    assert files[0].stat().st_mtime_ns == mtime
+
+
+async def test_too_small_terminal(policy, layout):
+    app = DemoApp(layout, policy=policy, autoplay=False)
+    async with app.run_test(size=(90, 30)) as pilot:
+        view = await ready(app, pilot)
+        assert view.too_small
+        assert "terminal too small: need at least" in str(view.query_one("#too-small").render())
+
+
+@pytest.mark.parametrize(
+    "argv, where",
+    [
+        (["demo", "--layout", "no-such-layout.yaml"], "no-such-layout.yaml: no such file"),
+        (["demo", "--metric", "nope"], "--metric: unknown metric"),
+        (["demo", "--controller", "nope"], "--controller: unknown controller"),
+        (["demo", "--rate", "0"], "--rate"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(argv, where, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("handover: error: ") and where in err[0]
+
+
+def test_bad_policy_file(tmp_path, capsys):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    assert main(["demo", "--policy", str(junk)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "junk.npz" in err[0]

@@ -1,0 +1,153 @@
+"""The supervision widgets in a bare host app: heatmap, grid, cards, size check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from textual.app import App, ComposeResult
+
+from core.cards import CardGame
+from core.config import Settings, TrainConfig
+from core.controllers import make_controller
+from core.layout import load_layout
+from core.policyfile import train_policy
+from core.resources import default_layout_path
+from core.round import RoundConfig, RoundEngine
+from tui.widgets import CardBoard, GridView, HeatmapView, SupervisionView
+from tui.widgets.heatmap import FLAGGED
+from tui.widgets.supervision import WIDGETS_TCSS
+
+
+@pytest.fixture(scope="module")
+def policy():
+    # A tiny training run: the widgets only need the arrays' shapes and ranks.
+    return train_policy(load_layout(default_layout_path()), 3, Settings(train=TrainConfig(episodes=60)))
+
+
+class Host(App):
+    CSS_PATH = [str(WIDGETS_TCSS)]
+
+    def __init__(self, policy, controller="human", mono=False):
+        super().__init__()
+        self.policy = policy
+        engine_rng, card_rng = np.random.default_rng(5).spawn(2)
+        ctl = controller
+        if isinstance(controller, str):
+            ctl = make_controller(controller, policy=policy, metric="hucb", fraction=0.15)
+        self.engine = RoundEngine(policy.world(), policy.env, policy.actions, ctl, RoundConfig(duration_s=0), engine_rng)
+        self.engine.start(0.0)
+        self.game = CardGame(8, card_rng, flip_back_s=1.0)
+        self.mono = mono
+
+    def compose(self) -> ComposeResult:
+        yield SupervisionView(self.engine, self.policy, self.game, lambda: self.engine.t, mono=self.mono)
+
+
+async def test_heatmap_flags_the_spec_share_and_marks_the_robot(policy):
+    app = Host(policy)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        heat = app.query_one(HeatmapView)
+        n_eval = int(policy.evaluable.sum())
+        assert heat.flagged_count == math.ceil(0.15 * n_eval)
+        flagged = np.array([lv == FLAGGED for lv in heat.levels])
+        assert np.array_equal(flagged, policy.unconfident("hucb", 0.15))
+        s = app.engine.state
+        region = heat.state_region(s)
+        line = heat.render_line(region.y).text
+        assert line[region.x : region.x + 2] == "◆" + "LRF"[policy.actions[s]]
+        # the robot moves: the old cell loses the marker
+        view = app.query_one(SupervisionView)
+        for _ in range(3):
+            view.step()
+        await pilot.pause()
+        if app.engine.state != s:
+            assert heat.render_line(region.y).text[region.x] != "◆"
+
+
+async def test_metric_and_fraction_change_the_map(policy):
+    app = Host(policy, controller="robot")
+    async with app.run_test(size=(160, 50)) as pilot:
+        view = app.query_one(SupervisionView)
+        heat = view.heatmap
+        before_levels, before_text = heat.levels, heat.line_text()
+        view.set_metric("count")
+        await pilot.pause()
+        assert heat.metric == "count"
+        assert heat.levels != before_levels
+        assert heat.line_text() != before_text
+        assert app.engine.controller.metric == "count"
+        view.set_fraction(0.30)
+        await pilot.pause()
+        expected = math.ceil(0.30 * int(policy.evaluable.sum()))
+        assert heat.flagged_count == expected
+        assert int(app.engine.controller.unconfident.sum()) == expected
+        assert "flagged 30%" in heat.line_text()[-3]
+
+
+async def test_mono_mode_uses_glyph_shades(policy):
+    app = Host(policy, mono=True)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        text = "\n".join(app.query_one(HeatmapView).line_text())
+        assert any(g in text for g in "░▒▓█")
+        assert "##" in text  # obstacles without colour
+
+
+async def test_grid_shows_robot_control_and_alarm(policy):
+    # every state flagged: the robot asks at once
+    app = Host(policy, controller=make_controller("robot", unconfident=policy.evaluable.copy()))
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        grid = app.query_one(GridView)
+        r, c, h = app.engine.pose
+        region = grid.cell_region(r, c)
+        assert "↑↗→↘↓↙←↖"[h] in grid.render_line(region.y).text[region.x : region.x + region.width]
+        view.step()
+        await pilot.pause()
+        assert app.engine.alarm_active
+        lines = grid.line_text()
+        assert "HUMAN" in lines[0]
+        assert "HELP" in lines[1]
+
+
+async def test_card_click_and_keys_flip(policy):
+    app = Host(policy)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        board = app.query_one(CardBoard)
+        await pilot.click(board.card(2))
+        assert app.game.face_up[2] and app.game.flips == 1
+        assert board.card(2).has_class("-up")
+        view = app.query_one(SupervisionView)
+        view.focus()
+        await pilot.press("d", "s", "enter")
+        i = app.game.cols + 1
+        assert app.game.cursor == (1, 1)
+        assert app.game.flips == 2 and (app.game.face_up[i] or app.game.cleared[i])
+        assert board.card(i).has_class("-cursor")
+
+
+@pytest.mark.parametrize("size", [(120, 40), (160, 50)])
+async def test_fits_the_supported_sizes(policy, size):
+    app = Host(policy)
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        assert not view.too_small
+        assert app.query_one(HeatmapView).maps_per_row() >= 2
+
+
+async def test_too_small_says_so(policy):
+    app = Host(policy)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        assert view.too_small
+        text = str(view.query_one("#too-small").render())
+        assert text.startswith("terminal too small: need at least ")
+        assert text.endswith("have 80x24")
+        assert not view.query_one("#panels").display
