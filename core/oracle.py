@@ -33,7 +33,8 @@ def rollout_accuracy(world: World, envs: list[EnvSpec], actions: np.ndarray, hor
     E, S = actions.shape
     rows = np.arange(E)[:, None]
     cur = np.broadcast_to(np.arange(S), (E, S)).copy()
-    alive = np.ones((E, S), dtype=bool)
+    start_cell = world.cell_of[None, :]
+    alive = (start_cell != goal[:, None]) & (start_cell != trap[:, None])  # a terminal is no start
     reached = np.zeros((E, S), dtype=bool)
     for _ in range(horizon):
         nxt = world.next_state[cur, actions[rows, cur]]
