@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 
@@ -49,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
         print("handover: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
+        return 1
+    except Exception as exc:  # a bug: say so in one line; the traceback on request
+        if os.environ.get("HANDOVER_DEBUG"):
+            raise
+        print(f"handover: internal error: {type(exc).__name__}: {exc} (run with HANDOVER_DEBUG=1 for the traceback)",
+              file=sys.stderr)
         return 1
 
 

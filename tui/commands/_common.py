@@ -45,7 +45,7 @@ def layout_from_args(args) -> "Layout":
 def progress_bar(description: str, enabled: bool = True):
     """Yield update(done, total) drawing a Rich progress bar on stderr."""
     if not enabled:
-        yield lambda done, total: None
+        yield lambda done, total, desc=None: None
         return
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn

@@ -18,6 +18,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of every random draw (default 0)")
     p.add_argument("--out", metavar="FILE", help="write the results JSON here")
     p.add_argument("--plot", metavar="PNG", help="write a Fig. 5-style bar chart here")
+    p.add_argument("--sweep", action="store_true",
+                   help="also print TPR/TNR over the sweep of flagged fractions (evaluate.sweep)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_settings_args(p)
     p.set_defaults(run=run)
@@ -36,12 +38,14 @@ def run(args) -> int:
     for target in (args.out, args.plot):
         if target and not Path(target).resolve().parent.is_dir():
             raise InputError(target, "folder does not exist")
-    with progress_bar("training") as update:
+    with progress_bar("training", not args.quiet) as update:
         def progress(stage, done, total):
             update(done, total, "training" if stage == "train" else "evaluating")
 
         results = run_evaluation(layout, settings, progress)
     print_results(results)
+    if args.sweep:
+        print_sweep(results)
     if args.out:
         _write_json(Path(args.out), results)
         print(f"results written to {args.out}")
@@ -108,3 +112,24 @@ def print_results(results: dict) -> None:
     if skipped:
         console.print("environments without an inaccurate state (left out of the TNR mean): "
                       f"{next(iter(skipped.values()))}")
+
+
+def print_sweep(results: dict) -> None:
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="Threshold sweep: TNR / TPR, % (mean over environments)", box=box.SIMPLE_HEAD,
+                  pad_edge=False)
+    table.add_column("flagged")
+    names = results["ranking_tnr"]
+    for name in names:
+        table.add_column(SHORT.get(name, name), justify="right", no_wrap=True)
+    fractions = [row["fraction"] for row in results["metrics"][names[0]]["sweep"]]
+    for i, f in enumerate(fractions):
+        cells = []
+        for name in names:
+            row = results["metrics"][name]["sweep"][i]
+            cells.append(f"{_pct(row['tnr'])} / {_pct(row['tpr'])}")
+        table.add_row(f"{100 * f:.0f}%", *cells)
+    Console().print(table)
