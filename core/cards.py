@@ -97,7 +97,7 @@ class CardGame:
 
     def flip(self, index: int, t: float) -> list[dict]:
         """Turn card `index` face up at time t (a click)."""
-        self.advance(t)
+        self._resolve(t)
         if self._deal_at is not None or not 0 <= index < len(self.cards):
             return self._flush()
         if self.cleared[index] or self.face_up[index]:
@@ -122,16 +122,19 @@ class CardGame:
             else:
                 self._hide_at = t + self.flip_back_s
                 self._emit(t, "card_mismatch", cards=[a, b])
-        self.advance(t)  # a zero delay resolves at once
+        self._resolve(t)  # a zero delay resolves at once
         return self._flush()
 
     def advance(self, t: float) -> list[dict]:
         """Turn a mismatched pair back and deal a cleared board when their delay is over."""
+        self._resolve(t)
+        return self._flush()
+
+    def _resolve(self, t: float) -> None:
         if self._hide_at is not None and t >= self._hide_at:
             self._hide(self._hide_at)
         if self._deal_at is not None and t >= self._deal_at:
             self._deal(self._deal_at)
-        return self._flush()
 
     def move_cursor(self, drow: int, dcol: int) -> tuple[int, int]:
         """Move the keyboard cursor, clamped to the occupied slots."""

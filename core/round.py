@@ -236,6 +236,20 @@ class RoundEngine:
             self._end(reason)
         return self._flush()
 
+    def place(self, state: int, t: float | None = None) -> list[dict]:
+        """Put the robot in `state` (tests, the demo); logged as a spawn with reason "placed"."""
+        self._require_started()
+        if t is not None:
+            self._run(float(t))
+        state = int(state)
+        if not 0 <= state < self.world.n_states or not self.world.free[self.world.cell_of[state]]:
+            raise ValueError(f"state {state} is not on a free cell")
+        self.stuck_until = None
+        self.state = state
+        self._emit("spawn", state=state, pose=list(self.world.pose(state)), reason="placed")
+        self._check()
+        return self._flush()
+
     def human_toggle(self, t: float) -> list[dict]:
         """Space at round time t."""
         self._require_started()

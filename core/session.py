@@ -206,7 +206,7 @@ class SessionLog:
 
     def __init__(self, journal: Path, record: Path, data: dict, *, durable: bool = True,
                  sync_interval_s: float = SYNC_INTERVAL_S, on_sync: Callable[[int], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, autosync: bool = True):
         # Use create() or resume(); this only opens the journal for appending.
         self.journal_path = journal
         """The JSONL journal."""
@@ -230,7 +230,9 @@ class SessionLog:
         self._closed = False
         self._stop = threading.Event()
         self._syncer: threading.Thread | None = None
-        if durable and sync_interval_s > 0:
+        # The background syncer keeps the once-a-second promise even when no
+        # further event arrives to trigger a sync (an idle robot waiting).
+        if durable and autosync and sync_interval_s > 0:
             self._syncer = threading.Thread(target=self._sync_loop, name=f"journal-sync-{self.participant}", daemon=True)
             self._syncer.start()
 
@@ -252,7 +254,8 @@ class SessionLog:
 
         `config` is a StudyConfig or its dict, `layout` a Layout or a dict with
         name/map/start_heading, `policy_info` {sha256, seed, episodes}.
-        Options: durable, sync_interval_s, on_sync, clock.
+        Options: durable (fsync at all), sync_interval_s, on_sync, clock,
+        autosync (the background syncer thread).
         """
         journal, record = session_paths(sessions_dir, participant)
         order = list(condition_order)
@@ -635,7 +638,7 @@ def validate_session(data: Any, source: str | Path | None = None) -> None:
     fs = data["final_survey"]
     if fs is not None:
         try:
-            validate_final_survey(fs)
+            validate_final_survey(fs, strict=False)
         except SurveyError as exc:
             fail("final_survey", exc.message.removeprefix("final survey: "))
     if data["complete"]:
@@ -643,7 +646,7 @@ def validate_session(data: Any, source: str | Path | None = None) -> None:
             fail("rounds", f"a complete session has {len(order)} rounds, this one {len(rounds)}")
         for i, r in enumerate(rounds):
             for key in ("tlx", "sus"):
-                if r[key] is None:
+                if r.get(key) is None:
                     fail(f"rounds[{i}].{key}", "missing in a complete session")
         if fs is None:
             fail("final_survey", "missing in a complete session")
@@ -655,7 +658,9 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
     at = f"rounds[{i}]"
     if not isinstance(r, dict):
         fail(at, "expected an object")
-    missing = [k for k in ROUND_KEYS if k not in r]
+    # The writer always writes tlx/sus (null until answered); a reader also
+    # takes them absent, as for a round whose surveys never came.
+    missing = [k for k in ROUND_KEYS if k not in r and k not in ("tlx", "sus")]
     if missing:
         fail(f"{at}.{missing[0]}", "missing")
     if r["index"] != i:
@@ -675,7 +680,7 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
     for j, v in enumerate(lat):
         if not _is_num(v) or v < 0:
             fail(f"{at}.response_latency_s[{j}]", f"expected seconds >= 0, got {v!r}")
-    tlx = r["tlx"]
+    tlx = r.get("tlx")
     if tlx is not None:
         if not isinstance(tlx, dict):
             fail(f"{at}.tlx", "expected an object")
@@ -686,7 +691,7 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
         mean = sum(tlx[k] for k in TLX_SCALES) / len(TLX_SCALES)
         if abs(mean - tlx["score"]) > 1e-6:
             fail(f"{at}.tlx.score", f"{tlx['score']!r} is not the mean of the six scales ({mean:g})")
-    sus = r["sus"]
+    sus = r.get("sus")
     if sus is not None:
         if not isinstance(sus, dict) or not isinstance(sus.get("items"), list) or len(sus["items"]) != 10:
             fail(f"{at}.sus.items", "expected 10 answers")

@@ -144,7 +144,9 @@ def _coerce(key: str, value: Any) -> Any:
             return value
         raise ValueError("expected true or false")
     if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            isinstance(value, float) and not value.is_integer()
+        ):
             raise ValueError("expected a whole number")
         return int(value)
     if isinstance(default, float):

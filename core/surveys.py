@@ -209,8 +209,13 @@ condition name; a form shows them as "round 1 / round 2" and maps back with
 the session's condition order."""
 
 
-def validate_final_survey(answers: Mapping[str, Any]) -> dict[str, Any]:
-    """The log's `final_survey` object, or SurveyError."""
+def validate_final_survey(answers: Mapping[str, Any], strict: bool = True) -> dict[str, Any]:
+    """The log's `final_survey` object, or SurveyError.
+
+    `strict` (the form) holds the demographic answers to the listed choices;
+    a log reader (`strict=False`) accepts any text there, since the log
+    format fixes only the two forced choices.
+    """
     if not isinstance(answers, Mapping):
         raise SurveyError(f"final survey: expected a mapping, got {type(answers).__name__}")
     extra = sorted(set(answers) - set(FINAL_QUESTIONS))
@@ -225,6 +230,11 @@ def validate_final_survey(answers: Mapping[str, Any]) -> dict[str, Any]:
             if not isinstance(value, str):
                 raise SurveyError(f"final survey: {key} must be text, got {value!r}")
             out[key] = value.strip()[:FREE_TEXT_MAX]
+            continue
+        if not strict and key not in ("more_effort", "more_intelligent"):
+            if not isinstance(value, str):
+                raise SurveyError(f"final survey: {key} must be text, got {value!r}")
+            out[key] = value
             continue
         if value not in spec["choices"]:
             raise SurveyError(f"final survey: {key} must be one of {', '.join(spec['choices'])}, got {value!r}")
