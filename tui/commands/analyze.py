@@ -58,8 +58,8 @@ def print_report(console, report, loaded) -> None:
     t = Table(title="Participant x condition")
     heads = {"targets_found": "targets", "matches": "matches", "tlx": "TLX", "sus": "SUS",
              "handovers": "handovers", "mean_response_s": "resp. s"}
-    t.add_column("participant")
-    t.add_column("condition")
+    t.add_column("id")
+    t.add_column("cond.")
     for m in MEASURES:
         t.add_column(heads[m], justify="right")
     for row in report["table"]:
