@@ -27,11 +27,14 @@ ORDER = ("hucb", "choice_difficulty", "gaussian_choice_difficulty", "count")
 
 ROWS = [
     ("default (signed HUCB, random starts)", []),
-    ("literal HUCB score |Q - UCB|", ["hucb.score=absolute"]),
+    ("default, another seed", ["evaluate.seed=1"]),
+    ("default, a third seed", ["evaluate.seed=2"]),
+    ("literal HUCB score \\|Q - UCB\\|", ["hucb.score=absolute"]),
     ("fixed starts, default alpha", ["train.start=fixed"]),
-    ("fixed starts, alpha 0.5, epsilon 0.3", ["train.start=fixed", "train.alpha=0.5", "train.epsilon=0.3"]),
-    ("fixed starts, literal HUCB, alpha 0.5, epsilon 0.3",
-     ["train.start=fixed", "hucb.score=absolute", "train.alpha=0.5", "train.epsilon=0.3"]),
+    ("fixed starts, alpha 0.5, epsilon 0.7 (accuracy near the paper's)",
+     ["train.start=fixed", "train.alpha=0.5", "train.epsilon=0.7"]),
+    ("fixed starts, literal HUCB, alpha 0.5, epsilon 0.7",
+     ["train.start=fixed", "hucb.score=absolute", "train.alpha=0.5", "train.epsilon=0.7"]),
 ]
 ALPHAS = (0.006, 0.007, 0.008, 0.0085, 0.009, 0.01, 0.012)
 
@@ -69,13 +72,13 @@ def main() -> None:
     ap.add_argument("--out", help="also write the Markdown here")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    lines = ["| reading | accuracy | HUCB TNR / TPR / F1 | CD TNR | GCD TNR | count TNR | HUCB autonomy | TNR ranking | command |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| reading | accuracy | HUCB TNR / TPR / F1 | CD TNR | GCD TNR | count TNR | HUCB autonomy | TNR ranking | envs w/o inaccurate | command |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     pm = PAPER["metrics"]
     lines.append(f"| **paper** (Fig. 5, III-E) | {pct(PAPER['policy_accuracy'])} | {pct(pm['hucb']['tnr'])} / "
                  f"{pct(pm['hucb']['tpr'])} / {pct(pm['hucb']['f1'])} | {pct(pm['choice_difficulty']['tnr'])} | "
                  f"{pct(pm['gaussian_choice_difficulty']['tnr'])} | worst | {pct(PAPER['autonomy'])} | "
-                 "HUCB > CD > GCD > count | |")
+                 "HUCB > CD > GCD > count | | |")
     for label, overrides in ROWS:
         r = run(overrides, args)
         m = r["metrics"]
@@ -83,7 +86,7 @@ def main() -> None:
             f"| {label} | {pct(r['policy_accuracy'])} | {pct(m['hucb']['tnr'])} / {pct(m['hucb']['tpr'])} / "
             f"{pct(m['hucb']['f1'])} | {pct(m['choice_difficulty']['tnr'])} | "
             f"{pct(m['gaussian_choice_difficulty']['tnr'])} | {pct(m['count']['tnr'])} | {pct(m['hucb']['autonomy'])} | "
-            f"{ranking(r)} | {command(overrides, args)} |")
+            f"{ranking(r)} | {m['hucb']['envs_without_inaccurate']} | {command(overrides, args)} |")
         print(lines[-1], file=sys.stderr)
     cal = ["| train.alpha | mean accuracy | min / max over envs | HUCB TNR | CD TNR | GCD TNR | count TNR | TNR ranking |",
            "|---|---|---|---|---|---|---|---|"]

@@ -32,13 +32,13 @@ def plot_fig5(results: dict, path: str | Path) -> Path:
                 ax.plot([xi - width / 2, xi + width / 2], [100 * paper] * 2, color="black", lw=2)
     ax.plot([], [], color="black", lw=2, label="paper (where reported)")
     ax.set_xticks(x, [LABELS[n] for n in names])
-    ax.set_ylim(0, 105)
+    ax.set_ylim(0, 118)
     ax.set_ylabel("%")
     cfg = results["config"]
     ax.set_title(f"{results['layout']}: {cfg['envs']} envs x {cfg['episodes']} episodes, "
                  f"accuracy {100 * results['policy_accuracy']:.1f}%, hucb.score={cfg['hucb']['score']}, "
                  f"train.start={cfg['train']['start']}", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left", ncol=2)
+    ax.legend(fontsize=7, loc="upper center", ncol=4, frameon=False)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
