@@ -253,7 +253,7 @@ class StudyApp(App[int]):
     def _after_onboarding(self, _: bool | None = None) -> None:
         self.stage = "practice"
         self.session.note("practice_start")
-        condition = self.condition_order[0] if self.config.practice_controller not in ("robot", "human") else self.config.practice_controller
+        condition = self.config.practice_controller
         self._practice_engines = 0
         cards = CardGame(self.config.card_pairs, self._rng(STREAM_CARDS, PRACTICE_INDEX), self.config.card_flip_back_s)
         self.push_screen(

@@ -1,14 +1,138 @@
-"""`handover study` (placeholder until its issue lands)."""
+"""`handover study`: run one participant's supervision session (SPEC 6)."""
 
 from __future__ import annotations
 
+DEFAULT_SESSIONS = "sessions"
+
 
 def register(sub) -> None:
-    p = sub.add_parser("study", help="(not yet available)")
+    p = sub.add_parser(
+        "study",
+        help="run a participant's study session: practice, two timed rounds, NASA-TLX, SUS, final survey",
+        description="Run one participant through the study of the paper's Section IV: start screen, instructions "
+        "and an untimed practice, two rounds (robot- and human-initiated handover, order counterbalanced by the "
+        "participant number), NASA-TLX and SUS after each round, a final survey. Every event is journalled at "
+        "once to SESSIONS/ID.jsonl and the session record written to SESSIONS/ID.json; an existing session is "
+        "never overwritten, an interrupted one continues with --resume ID.",
+        epilog="keys: Space take/return control, ←/→/↑ (or l/r/f) drive the robot, w/a/s/d + Enter or a click "
+        "turn cards, Ctrl+Q quits (the session stays resumable)",
+    )
+    p.add_argument("--participant", metavar="ID", help="participant id, e.g. P07 (letters, digits, _ and -)")
+    p.add_argument("--config", metavar="FILE", help="study config YAML (default: the shipped studies/paper.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one study setting, e.g. --set round_s=60 (repeatable)")
+    p.add_argument("--sessions-dir", metavar="DIR", default=DEFAULT_SESSIONS,
+                   help=f"folder of the session logs (default: {DEFAULT_SESSIONS}/)")
+    p.add_argument("--pilot", action="store_true", help="mark the session as a pilot in its log")
+    p.add_argument("--resume", metavar="ID", help="continue an interrupted session at the next round boundary")
+    p.add_argument("--order", metavar="A,B", help="condition order instead of counterbalancing, e.g. robot,human")
+    p.add_argument("--no-heatmap", action="store_true", help="hide the confidence heatmaps during the rounds")
+    p.add_argument("--mono", action="store_true", help="glyph shades instead of colours")
     p.set_defaults(run=run)
 
 
-def run(args) -> int:
+def parse_order(text: str) -> list[str]:
+    """`robot,human` or `human,robot` as a list; InputError otherwise."""
     from core.errors import InputError
+    from core.study import CONDITIONS
 
-    raise InputError("study", "this command is not available yet")
+    order = [part.strip() for part in text.split(",") if part.strip()]
+    if sorted(order) != sorted(CONDITIONS):
+        raise InputError("--order", f"expected robot,human or human,robot, got {text!r}")
+    return order
+
+
+def build_app(args, **app_options):
+    """Validate everything and build the StudyApp (no terminal needed; tests call this)."""
+    from pathlib import Path
+
+    from core.errors import InputError
+    from core.layout import load_layout
+    from core.policyfile import cached_policy
+    from core.resources import resolve_layout, studies_dir
+    from core.session import SessionLog, session_paths
+    from core.study import (apply_study_overrides, check_participant, condition_order, load_study_config,
+                            study_config_from_dict)
+
+    from ..study_app import StudyApp, policy_settings
+
+    sessions = Path(args.sessions_dir)
+    log = None
+    if args.resume:
+        participant = check_participant(args.resume)
+        if args.participant and args.participant != participant:
+            raise InputError("--resume", f"resumes {participant}, but --participant says {args.participant}")
+        for flag, given in (("--config", args.config), ("--order", args.order), ("--set", args.overrides),
+                            ("--pilot", args.pilot)):
+            if given:
+                raise InputError(flag, "a resumed session keeps the settings it started with; drop this option")
+        log = SessionLog.resume(sessions, participant)
+        try:
+            config = study_config_from_dict(log.data["config"], log.journal_path)
+            layout = load_layout(resolve_layout(config.layout))
+            if layout.map_text != log.data["layout"]["map"]:
+                raise InputError(resolve_layout(config.layout), "this layout's map differs from the one the session started with")
+        except BaseException:
+            log.close()
+            raise
+        order = log.condition_order
+        pilot = bool(log.data["pilot"])
+        order_source = "as logged"
+    else:
+        if not args.participant:
+            raise InputError("--participant", "give the participant id (e.g. --participant P07), or --resume ID")
+        participant = check_participant(args.participant)
+        for existing in session_paths(sessions, participant):
+            if existing.exists():
+                raise InputError(existing, f"session {participant} already exists; continue it with --resume {participant}")
+        config_path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
+        config = apply_study_overrides(load_study_config(config_path), args.overrides)
+        layout = load_layout(resolve_layout(config.layout))
+        if args.order:
+            order, order_source = parse_order(args.order), "given with --order"
+        else:
+            order = condition_order(participant, config.order)
+            order_source = f"counterbalanced from {participant}" if config.order == "counterbalanced" else config.order
+        pilot = bool(args.pilot)
+
+    settings = policy_settings(config)
+
+    def load_policy(progress):
+        return cached_policy(layout, config.seed, settings, progress=progress)
+
+    return StudyApp(
+        config=config,
+        layout=layout,
+        participant=participant,
+        condition_order=order,
+        sessions_dir=sessions,
+        pilot=pilot,
+        order_source=order_source,
+        load_policy=load_policy,
+        log=log,
+        show_heatmap=not args.no_heatmap,
+        mono=args.mono,
+        **app_options,
+    )
+
+
+def run(args) -> int:
+    import sys
+
+    from ..study_app import resume_hint
+
+    app = build_app(args)
+    try:
+        app.run()
+    except KeyboardInterrupt:
+        # A closed terminal (SIGHUP) arrives here; the journal already holds every event.
+        if app.session is not None:
+            app.session.close()
+        print(f"handover: interrupted; resume with: {resume_hint(app.participant, app.sessions_dir)}", file=sys.stderr)
+        return 130
+    finally:
+        if app.session is not None:
+            app.session.close()
+    if app.exit_message:
+        print(app.exit_message, file=sys.stderr if app.return_code else sys.stdout)
+    return int(app.return_code or 0)

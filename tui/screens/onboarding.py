@@ -19,7 +19,7 @@ from textual.screen import Screen
 from textual.widgets import Button, Footer, Static
 
 from ._buttons import MouseButton
-from .round import RoundScreen
+from .round import CONDITION_HINT, RoundScreen
 
 PAGES = (
     (
@@ -140,14 +140,18 @@ class PracticeScreen(RoundScreen):
         """Times the participant switched the practice condition."""
 
     def _banner_text(self) -> str:
-        return "[b]Practice[/b] (no time limit; n: start the real round, c: switch condition) · " + super()._banner_text()
+        hint = CONDITION_HINT.get(self.condition, self.condition)
+        if self.engine.started and self.engine.alarm_active:
+            hint = "[b reverse] ALARM [/] the robot needs one action from you (←/→/↑)"
+        return f"[b]Practice[/b] (no time limit · n: start the real round · c: switch condition) · {hint}"
 
     def on_mount(self) -> None:
         super().on_mount()
         self.query_one("#round-banner", Static).add_class("-practice")
 
     async def action_switch_condition(self) -> None:
-        self.condition = "human" if self.condition == "robot" else "robot"
+        # Whatever the practice started with, `c` alternates the two study conditions.
+        self.condition = "robot" if self.condition != "robot" else "human"
         self.switches += 1
         t = self.now()
         self.engine = self.make_engine(self.condition)

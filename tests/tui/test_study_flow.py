@@ -1,0 +1,264 @@
+"""A whole study session under Pilot: the round clock is driven by the test, never slept on."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from core.config import Settings, TrainConfig
+from core.layout import load_layout
+from core.policyfile import train_policy
+from core.resources import default_layout_path
+from core.session import SessionLog, load_session, read_journal, validate_session
+from core.study import StudyConfig, condition_order
+from tui.screens.end import EndScreen
+from tui.screens.final_survey import FinalSurveyScreen
+from tui.screens.onboarding import OnboardingScreen, PracticeScreen
+from tui.screens.round import RoundScreen
+from tui.screens.start import StartScreen
+from tui.screens.sus import SusScreen
+from tui.screens.tlx import TlxScreen
+from tui.study_app import StudyApp
+
+SIZE = (160, 50)
+ROUND_S = 3.0
+
+
+class FakeClock:
+    """The app's clock: the test sets `t`; key presses are stamped with it."""
+
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture(scope="module")
+def layout():
+    return load_layout(default_layout_path())
+
+
+@pytest.fixture(scope="module")
+def policy(layout):
+    # Few episodes: a poor policy, so the robot-initiated round alarms often.
+    return train_policy(layout, 0, Settings(train=TrainConfig(episodes=200)))
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
+
+
+def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, **cfg):
+    config = StudyConfig(round_s=ROUND_S, episodes=200, handover_fraction=0.4, **cfg)
+    order = log.condition_order if log is not None else condition_order(participant)
+    return StudyApp(
+        config=config,
+        layout=layout,
+        participant=participant,
+        condition_order=order,
+        sessions_dir=sessions,
+        policy=policy,
+        log=log,
+        clock=clock or FakeClock(),
+        autotick=False,
+        log_options={"durable": False},
+    )
+
+
+async def wait_for(pilot, screen_type):
+    for _ in range(50):
+        await pilot.pause()
+        if isinstance(pilot.app.screen, screen_type):
+            return pilot.app.screen
+    raise AssertionError(f"expected {screen_type.__name__}, on {type(pilot.app.screen).__name__}")
+
+
+async def play_round(pilot, clock, human_keys=()):
+    """Tick a round to its end in half-second steps, pressing robot keys on the way."""
+    screen = await wait_for(pilot, RoundScreen)
+    assert not isinstance(screen, PracticeScreen)
+    start = clock.t
+    t = 0.0
+    keys = list(human_keys)
+    while not screen.engine.finished:
+        t += 0.5
+        clock.t = start + t
+        if keys:
+            await pilot.press(keys.pop(0))
+        screen.tick()
+        await pilot.pause()
+        assert t <= ROUND_S + 1
+    return screen
+
+
+async def answer_surveys(pilot, tlx=(50, 40, 30, 20, 10, 0), sus=(4, 2, 4, 2, 4, 2, 4, 2, 4, 2)):
+    # The forms' keyboard paths are tested in test_forms.py; here fill them fast.
+    screen = await wait_for(pilot, TlxScreen)
+    for field, value in zip(screen.query("ScoreInput"), tlx):
+        field.value = str(value)
+    await pilot.pause()
+    await pilot.press("ctrl+s")
+    screen = await wait_for(pilot, SusScreen)
+    for likert, value in zip(screen.query("Likert"), sus):
+        likert.action_pick(value)
+    await pilot.pause()
+    await pilot.press("ctrl+s")
+
+
+async def answer_final(pilot):
+    screen = await wait_for(pilot, FinalSurveyScreen)
+    for name in ("more_effort", "more_intelligent", "age_range", "gaming"):
+        radio = screen.query_one(f"#{name}")
+        radio.focus()
+        await pilot.press("enter")
+    await pilot.press("ctrl+s")
+
+
+async def test_whole_session_writes_a_valid_counterbalanced_log(policy, layout, tmp_path):
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P02", clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await wait_for(pilot, StartScreen)
+        assert app.screen.ready  # policy given: the log exists already
+        assert (tmp_path / "P02.jsonl").exists()
+        await pilot.press("enter")
+        onboarding = await wait_for(pilot, OnboardingScreen)
+        for _ in range(len(onboarding_pages())):
+            await pilot.press("enter")
+        practice = await wait_for(pilot, PracticeScreen)
+        assert practice.condition == "human"  # the paper config's practice controller
+        await pilot.press("space", "up")  # take control and drive one step
+        assert practice.engine.stats.human_actions == 1
+        await pilot.press("c")  # try the robot asking for help
+        await pilot.pause()
+        assert practice.condition == "robot" and practice.switches == 1
+        await pilot.press("n")
+        # P02 is even: human-initiated first.
+        round1 = await play_round(pilot, clock, human_keys=["space", "up", "left", "space"])
+        assert round1.condition == "human"
+        assert round1.engine.stats.human_actions == 2 and round1.engine.stats.handovers == 1
+        await answer_surveys(pilot)
+        rung_before, bells_before = app.alarms_rung, app.bells_rung  # the practice may have alarmed
+        round2 = await play_round(pilot, clock)
+        assert round2.condition == "robot"
+        stats = round2.engine.stats
+        # Every alarm ring reached the app's own alarm method (bells + visible alert).
+        assert stats.alarms >= 1
+        assert app.alarms_rung - rung_before == round2.alarms_seen == stats.alarms + stats.alarm_repeats
+        assert app.bells_rung - bells_before == 3 * round2.alarms_seen
+        await answer_surveys(pilot, tlx=(10, 10, 10, 10, 10, 10), sus=(5,) * 10)
+        await answer_final(pilot)
+        end = await wait_for(pilot, EndScreen)
+        assert end.query_one("#end-table").row_count == 2
+        await pilot.press("q")
+    assert app.return_code == 0
+    data = load_session(tmp_path / "P02.json")  # validates
+    validate_session(data)
+    assert data["complete"] and data["participant"] == "P02" and not data["pilot"]
+    assert data["condition_order"] == ["human", "robot"]
+    assert [r["condition"] for r in data["rounds"]] == ["human", "robot"]
+    r0, r1 = data["rounds"]
+    assert r0["duration_s"] == ROUND_S and r0["human_actions"] == 2 and r0["handovers"] == 1
+    assert r1["alarms"] == stats.alarms and len(r1["response_latency_s"]) == 0
+    assert r0["tlx"]["score"] == pytest.approx(25.0) and r0["sus"]["score"] == 75.0
+    assert r1["tlx"]["score"] == pytest.approx(10.0) and r1["sus"]["score"] == 50.0
+    assert r1["controller"]["name"] == "robot" and r1["controller"]["fraction"] == 0.4
+    types0 = [e["type"] for e in r0["events"]]
+    assert types0[0] == "round_start" and types0[-1] == "round_end"
+    assert {"take_control", "human_action", "return_control"} <= set(types0)
+    assert data["final_survey"]["more_effort"] in ("robot", "human")
+    # The practice is journalled but stays out of the record.
+    kinds = [line["kind"] for line in read_journal(tmp_path / "P02.jsonl")[0]]
+    assert "practice_end" in kinds and "tlx_answered" in kinds and kinds[-1] == "close"
+
+
+def onboarding_pages():
+    from tui.screens.onboarding import PAGES
+
+    return PAGES
+
+
+async def test_quit_mid_round_then_resume_at_the_round_boundary(policy, layout, tmp_path):
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P03", clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await wait_for(pilot, StartScreen)
+        await pilot.press("enter")
+        await wait_for(pilot, OnboardingScreen)
+        app.screen.dismiss(True)  # skip the pages; the practice screen follows
+        await wait_for(pilot, PracticeScreen)
+        await pilot.press("n")
+        await play_round(pilot, clock)  # P03 is odd: robot first
+        await answer_surveys(pilot)
+        round2 = await wait_for(pilot, RoundScreen)
+        clock.t += 1.0
+        round2.tick()
+        await pilot.press("space", "up")
+        logged = len(round2.engine.events)
+        assert logged >= 3
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert app.return_code == 1
+    assert "during round 2" in app.exit_message
+    assert "handover study --resume P03 --sessions-dir" in app.exit_message
+    journal, _ = read_journal(tmp_path / "P03.jsonl")
+    kinds = [line["kind"] for line in journal]
+    assert kinds[-2:] == ["round_aborted", "close"]
+    round2_events = [line for line in journal if line["kind"] == "event" and line["round"] == 1]
+    assert len(round2_events) >= logged  # engine events, plus card events if any
+    record = json.loads((tmp_path / "P03.json").read_text())
+    assert not record["complete"] and len(record["rounds"]) == 1
+
+    log = SessionLog.resume(tmp_path, "P03", durable=False)
+    assert log.pending == ("round", 1)
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P03", clock, log=log)
+    async with app.run_test(size=SIZE) as pilot:
+        start = await wait_for(pilot, StartScreen)
+        assert start.resume_at == 1
+        await pilot.press("enter")
+        # No onboarding again: straight into round 2, the human-initiated one.
+        round2 = await play_round(pilot, clock, human_keys=["space", "up"])
+        assert round2.condition == "human" and round2.title_text == "Round 2 of 2"
+        await answer_surveys(pilot)
+        await answer_final(pilot)
+        await wait_for(pilot, EndScreen)
+    data = load_session(tmp_path / "P03.json")
+    assert data["complete"]
+    assert [r["condition"] for r in data["rounds"]] == ["robot", "human"]
+    assert [r["index"] for r in data["rounds"]] == [0, 1]
+    assert data["rounds"][1]["human_actions"] == 1
+    # The replayed round holds only its own events, not the aborted attempt's.
+    assert sum(e["type"] == "round_start" for e in data["rounds"][1]["events"]) == 1
+
+
+async def test_quit_on_a_survey_resumes_at_that_survey(policy, layout, tmp_path):
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P05", clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await wait_for(pilot, StartScreen)
+        await pilot.press("enter")
+        await wait_for(pilot, OnboardingScreen)
+        app.screen.dismiss(True)
+        await wait_for(pilot, PracticeScreen)
+        await pilot.press("n")
+        await play_round(pilot, clock)
+        await wait_for(pilot, TlxScreen)
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert app.return_code == 1 and "before surveys of round 1" in app.exit_message
+    log = SessionLog.resume(tmp_path, "P05", durable=False)
+    assert log.pending == ("surveys", 0)
+    app = make_app(policy, layout, tmp_path, "P05", FakeClock(), log=log)
+    async with app.run_test(size=SIZE) as pilot:
+        await wait_for(pilot, StartScreen)
+        await pilot.press("enter")
+        await answer_surveys(pilot)
+        await wait_for(pilot, RoundScreen)
+        assert app.screen.title_text == "Round 2 of 2"
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert SessionLog.resume(tmp_path, "P05", durable=False).pending == ("round", 1)
