@@ -74,7 +74,11 @@ def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON to path so that a reader sees the old file or the new one, never half."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=1, allow_nan=False, default=_json_default, ensure_ascii=False)
+        # Compact on purpose: json's C encoder only runs without indent, and the
+        # record is rewritten after every round and survey (pretty-print it with
+        # `python -m json.tool`).
+        fh.write(json.dumps(data, separators=(",", ":"), allow_nan=False, default=_json_default,
+                            ensure_ascii=False))
         fh.write("\n")
         fh.flush()
         os.fsync(fh.fileno())
