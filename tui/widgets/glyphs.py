@@ -6,6 +6,8 @@ shows exactly these colours (no truecolor down-sampling).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from rich.color import Color
 from rich.style import Style
 
@@ -25,13 +27,25 @@ RAMP_GLYPHS = ("░", "░", "▒", "▒", "▓", "█")
 FLAGGED_GLYPH = "!"
 
 
+@lru_cache(maxsize=None)
 def c256(n: int) -> Color:
     """A palette colour."""
     return Color.from_ansi(n)
 
 
-def bg_style(bg: int, fg: int = 16, bold: bool = False) -> Style:
-    return Style(color=c256(fg), bgcolor=c256(bg), bold=bold)
+@lru_cache(maxsize=None)
+def bg_style(bg: int, fg: int = 16, bold: bool = False, underline: bool = False) -> Style:
+    """Cached: styles are built once, not per cell per frame."""
+    return Style(color=c256(fg), bgcolor=c256(bg), bold=bold, underline=underline)
+
+
+@lru_cache(maxsize=None)
+def style(**kwargs) -> Style:
+    """A cached Style from keyword arguments (colours as palette numbers)."""
+    for key in ("color", "bgcolor"):
+        if key in kwargs and isinstance(kwargs[key], int):
+            kwargs[key] = c256(kwargs[key])
+    return Style(**kwargs)
 
 
 def text_on(bg: int) -> int:

@@ -15,7 +15,7 @@ from textual.reactive import reactive
 from textual.strip import Strip
 from textual.widget import Widget
 
-from .glyphs import ARROWS, BALL, TRAP, c256
+from .glyphs import ARROWS, BALL, TRAP, c256, style
 
 HEADER_LINES = 2
 """Control line and alarm banner, above the maze border."""
@@ -117,9 +117,9 @@ class GridView(Widget):
     # -- drawing ----------------------------------------------------------
     def robot_style(self) -> Style:
         if self.mono:
-            return Style(reverse=True, bold=True)
+            return style(reverse=True, bold=True)
         bg = 160 if self.alarm else (130 if self.in_control == "human" else 25)
-        return Style(color=c256(231), bgcolor=c256(bg), bold=True)
+        return style(color=231, bgcolor=bg, bold=True)
 
     def cell_segment(self, r: int, c: int, w: int) -> Segment:
         pose = self.pose
@@ -127,12 +127,12 @@ class GridView(Widget):
             glyph = TRAP if self.stuck else ARROWS[pose[2]]
             return Segment(glyph.center(w), self.robot_style())
         if not self.maze.is_free(r, c):
-            return Segment(("#" if self.mono else "█") * w, Style(color=c256(244)))
+            return Segment(("#" if self.mono else "█") * w, style(color=244))
         if (r, c) == self.goal:
-            return Segment(BALL.center(w), Style(color=c256(226), bold=True))
+            return Segment(BALL.center(w), style(color=226, bold=True))
         if self.trap is not None and (r, c) == self.trap:
-            return Segment(TRAP.center(w), Style(color=c256(196), bold=True))
-        return Segment("·".center(w), Style(color=c256(240)))
+            return Segment(TRAP.center(w), style(color=196, bold=True))
+        return Segment("·".center(w), style(color=240))
 
     def header_segments(self, y: int) -> list[Segment]:
         if y == 0:

@@ -35,7 +35,7 @@ from .glyphs import (
     ROBOT_MARK,
     TRAP,
     bg_style,
-    c256,
+    style,
     text_on,
 )
 
@@ -189,25 +189,25 @@ class HeatmapView(Widget):
         r, c = divmod(cell, self._cols)
         mono = self.mono
         if self._obstacle[cell]:
-            return Segment("##" if mono else "██", Style(color=c256(240)))
+            return Segment("##" if mono else "██", style(color=240))
         if (r, c) == self._goal:
-            return Segment(" " + BALL, Style(color=c256(226), bold=True))
+            return Segment(" " + BALL, style(color=226, bold=True))
         if self._trap is not None and (r, c) == self._trap:
-            return Segment(" " + TRAP, Style(color=c256(196), bold=True))
+            return Segment(" " + TRAP, style(color=196, bold=True))
         letter = ACTION_LETTERS[self._actions[state]]
         level = self._levels[state]
         robot = state == self.robot_state
         if level == FLAGGED:
             text = (ROBOT_MARK if robot else FLAGGED_GLYPH) + letter
             if mono:
-                return Segment(text, Style(reverse=True, bold=True, underline=robot))
-            return Segment(text, bg_style(FLAGGED_BG, 231, bold=True) + Style(underline=robot))
+                return Segment(text, style(reverse=True, bold=True, underline=robot))
+            return Segment(text, bg_style(FLAGGED_BG, 231, True, robot))
         if mono:
             text = (ROBOT_MARK if robot else RAMP_GLYPHS[level]) + letter
-            return Segment(text, Style(bold=robot, reverse=robot))
+            return Segment(text, style(bold=robot, reverse=robot))
         bg = RAMP_BG[level]
         text = (ROBOT_MARK if robot else " ") + letter
-        return Segment(text, bg_style(bg, 231 if robot else text_on(bg), bold=robot) + Style(underline=robot))
+        return Segment(text, bg_style(bg, 231 if robot else text_on(bg), robot, robot))
 
     def _title(self, h: int) -> str:
         return f"{HEADINGS[h]} {ARROWS[h]}"

@@ -199,7 +199,12 @@ class SupervisionView(Widget, can_focus=True):
         return out
 
     def sync(self) -> None:
-        """Push the engine's state into the widgets (attributes down)."""
+        """Push the engine's state into the widgets (attributes down).
+
+        Everything changes in the same frame: Textual re-renders every visible
+        widget (from its line cache) once per frame, so one frame per robot
+        step is cheaper than several small ones.
+        """
         e = self.engine
         grid = self.grid
         if e.state >= 0:
