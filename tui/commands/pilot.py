@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ._common import progress_bar
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -41,21 +43,13 @@ def run(args) -> int:
     cfg = apply_study_overrides(cfg, args.set)
 
     t0 = time.perf_counter()
-
-    def trained(done: int, total: int) -> None:
-        print(f"\rtraining the policy: {done}/{total} episodes", end="", file=sys.stderr, flush=True)
-
-    policy = study_policy(cfg, progress=trained)
+    with progress_bar("training the policy", sys.stderr.isatty()) as trained:
+        policy = study_policy(cfg, progress=trained)
     t1 = time.perf_counter()
-    if t1 - t0 > 0.5:
-        print(file=sys.stderr)
-
-    def done(k: int, n: int) -> None:
-        print(f"\rsimulated {k}/{n} participants", end="", file=sys.stderr, flush=True)
-
-    results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir, progress=done)
+    with progress_bar("simulating participants", sys.stderr.isatty()) as done:
+        results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,
+                            progress=done)
     t2 = time.perf_counter()
-    print(file=sys.stderr)
     print(f"wrote {len(results)} pilot sessions to {args.sessions_dir} "
           f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
           f"participants {t2 - t1:.1f} s)")
