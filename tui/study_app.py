@@ -65,6 +65,17 @@ def resume_hint(participant: str, sessions_dir: str | Path) -> str:
     return f"handover study --resume {participant}{extra}"
 
 
+def step_text(step: tuple) -> str:
+    """A SessionLog.pending step in words: "round 2", "the surveys of round 1", ..."""
+    if step[0] == "round":
+        return f"round {step[1] + 1}"
+    if step[0] == "surveys":
+        return f"the surveys of round {step[1] + 1}"
+    if step[0] == "final_survey":
+        return "the final survey"
+    return "the end screen"
+
+
 class StudyApp(App[int]):
     """One participant's session, from the start screen to the end screen."""
 
@@ -146,10 +157,9 @@ class StudyApp(App[int]):
     # ---- start and policy ---------------------------------------------
 
     def on_mount(self) -> None:
-        resume_at = None
+        resume_text = None
         if self.session is not None:
-            step = self.session.pending
-            resume_at = step[1] if len(step) > 1 else len(self.condition_order)
+            resume_text = step_text(self.session.pending)
         details = [
             f"[b]Rounds[/b]  {self.config.round_s:g} s each; robot acts {self.config.action_rate_hz:g}/s; "
             f"metric {self.config.metric}, flagged fraction {self.config.handover_fraction:g}",
@@ -161,7 +171,7 @@ class StudyApp(App[int]):
             pilot=self.pilot,
             order_source=self.order_source,
             details=details,
-            resume_at=resume_at,
+            resume_text=resume_text,
         )
         self.push_screen(self._start, self._after_start)
         if self.policy is not None:
@@ -242,8 +252,8 @@ class StudyApp(App[int]):
 
     def _after_start(self, _: bool | None = None) -> None:
         self._start = None
-        fresh = not self.resumed and self.session.pending == ("round", 0)
-        if fresh:
+        # Onboarding until the first round is played (also when resuming before it).
+        if self.session.pending == ("round", 0):
             self.stage = "onboarding"
             self.session.note("onboarding_start")
             self.push_screen(OnboardingScreen(self.config, self.condition_order), self._after_onboarding)
@@ -395,9 +405,7 @@ class StudyApp(App[int]):
         mid_round = self.session.round_in_progress is not None
         path = self.session.journal_path
         self.session.close()
-        where = f"during round {step[1] + 1}" if mid_round else f"before {step[0].replace('_', ' ')}" + (
-            f" of round {step[1] + 1}" if len(step) > 1 else ""
-        )
+        where = f"during round {step[1] + 1}" if mid_round else f"before {step_text(step)}"
         self.exit_message = (
             f"session {self.participant} stopped {where}; every event so far is in {path}. "
             f"Resume with: {resume_hint(self.participant, self.sessions_dir)}"

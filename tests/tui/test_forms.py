@@ -72,23 +72,16 @@ async def test_tlx_refuses_out_of_range_and_missing_answers():
         await pilot.pause()
         assert "Mental" not in screen.error and "Physical demand" in screen.error
         assert app.results == []
-
-
-async def test_tlx_arrow_keys_step_the_rating():
-    app = Host(TlxScreen(1))
-    async with app.run_test(size=(120, 40)) as pilot:
-        await pilot.pause()
-        field = app.screen.query_one("#tlx-input-mental", ScoreInput)
-        await pilot.press("up")  # empty -> mid-scale
-        assert field.value == "50"
+        # Up/Down step the focused rating by 5, Shift by 1; an empty field starts at 50.
+        field = screen.query_one("#tlx-input-physical", ScoreInput)
         await pilot.press("up", "up", "shift+down")
-        await pilot.pause()
-        assert field.value == "59"
-        for _ in range(12):
-            await pilot.press("up")
+        assert field.value == "54"
+        await pilot.press(*["up"] * 10)
         assert field.value == "100"  # clamped
         await pilot.pause()
-        assert app.screen.query_one("#tlx-mental", TlxScale).value == 100
+        assert screen.query_one("#tlx-physical", TlxScale).value == 100
+
+
 
 
 # ---- SUS -------------------------------------------------------------------

@@ -22,7 +22,7 @@ from tui.screens.tlx import TlxScreen
 from tui.study_app import StudyApp
 
 SIZE = (160, 50)
-ROUND_S = 3.0
+ROUND_S = 2.0
 
 
 class FakeClock:
@@ -77,17 +77,17 @@ async def wait_for(pilot, screen_type):
 
 
 async def play_round(pilot, clock, human_keys=()):
-    """Tick a round to its end in half-second steps, pressing robot keys on the way."""
+    """Press the robot keys a quarter second in, then tick the round to its end, a second a step."""
     screen = await wait_for(pilot, RoundScreen)
     assert not isinstance(screen, PracticeScreen)
     start = clock.t
+    clock.t = start + 0.25
+    if human_keys:
+        await pilot.press(*human_keys)
     t = 0.0
-    keys = list(human_keys)
     while not screen.engine.finished:
-        t += 0.5
+        t += 1.0
         clock.t = start + t
-        if keys:
-            await pilot.press(keys.pop(0))
         screen.tick()
         await pilot.pause()
         assert t <= ROUND_S + 1
@@ -181,7 +181,8 @@ def onboarding_pages():
     return PAGES
 
 
-async def test_quit_mid_round_then_resume_at_the_round_boundary(policy, layout, tmp_path):
+async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout, tmp_path):
+    # 1. Quit on the first TLX form: the round is kept, its surveys are asked again.
     clock = FakeClock()
     app = make_app(policy, layout, tmp_path, "P03", clock)
     async with app.run_test(size=SIZE) as pilot:
@@ -192,8 +193,25 @@ async def test_quit_mid_round_then_resume_at_the_round_boundary(policy, layout, 
         await wait_for(pilot, PracticeScreen)
         await pilot.press("n")
         await play_round(pilot, clock)  # P03 is odd: robot first
-        await answer_surveys(pilot)
+        await wait_for(pilot, TlxScreen)
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert app.return_code == 1
+    assert app.exit_message.startswith("session P03 stopped before the surveys of round 1;")
+    assert f"Resume with: handover study --resume P03 --sessions-dir {tmp_path}" in app.exit_message
+
+    # 2. Resume: the surveys, then quit in the middle of round 2.
+    log = SessionLog.resume(tmp_path, "P03", durable=False)
+    assert log.pending == ("surveys", 0)
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P03", clock, log=log)
+    async with app.run_test(size=SIZE) as pilot:
+        start = await wait_for(pilot, StartScreen)
+        assert "surveys of round 1" in start.resume_text
+        await pilot.press("enter")
+        await answer_surveys(pilot)  # no onboarding again
         round2 = await wait_for(pilot, RoundScreen)
+        assert round2.title_text == "Round 2 of 2" and round2.condition == "human"
         clock.t += 1.0
         round2.tick()
         await pilot.press("space", "up")
@@ -201,28 +219,26 @@ async def test_quit_mid_round_then_resume_at_the_round_boundary(policy, layout, 
         assert logged >= 3
         await pilot.press("ctrl+q")
         await pilot.pause()
-    assert app.return_code == 1
-    assert "during round 2" in app.exit_message
-    assert "handover study --resume P03 --sessions-dir" in app.exit_message
+    assert app.return_code == 1 and "stopped during round 2;" in app.exit_message
     journal, _ = read_journal(tmp_path / "P03.jsonl")
     kinds = [line["kind"] for line in journal]
     assert kinds[-2:] == ["round_aborted", "close"]
     round2_events = [line for line in journal if line["kind"] == "event" and line["round"] == 1]
-    assert len(round2_events) >= logged  # engine events, plus card events if any
+    assert len(round2_events) >= logged  # every engine event (plus card events) is in the journal
     record = json.loads((tmp_path / "P03.json").read_text())
-    assert not record["complete"] and len(record["rounds"]) == 1
+    assert not record["complete"] and len(record["rounds"]) == 1 and record["rounds"][0]["sus"] is not None
 
+    # 3. Resume again: round 2 is replayed from its start, then the rest.
     log = SessionLog.resume(tmp_path, "P03", durable=False)
     assert log.pending == ("round", 1)
     clock = FakeClock()
     app = make_app(policy, layout, tmp_path, "P03", clock, log=log)
     async with app.run_test(size=SIZE) as pilot:
         start = await wait_for(pilot, StartScreen)
-        assert start.resume_at == 1
+        assert start.resume_text == "round 2"
         await pilot.press("enter")
-        # No onboarding again: straight into round 2, the human-initiated one.
         round2 = await play_round(pilot, clock, human_keys=["space", "up"])
-        assert round2.condition == "human" and round2.title_text == "Round 2 of 2"
+        assert round2.condition == "human"
         await answer_surveys(pilot)
         await answer_final(pilot)
         await wait_for(pilot, EndScreen)
@@ -233,32 +249,3 @@ async def test_quit_mid_round_then_resume_at_the_round_boundary(policy, layout, 
     assert data["rounds"][1]["human_actions"] == 1
     # The replayed round holds only its own events, not the aborted attempt's.
     assert sum(e["type"] == "round_start" for e in data["rounds"][1]["events"]) == 1
-
-
-async def test_quit_on_a_survey_resumes_at_that_survey(policy, layout, tmp_path):
-    clock = FakeClock()
-    app = make_app(policy, layout, tmp_path, "P05", clock)
-    async with app.run_test(size=SIZE) as pilot:
-        await wait_for(pilot, StartScreen)
-        await pilot.press("enter")
-        await wait_for(pilot, OnboardingScreen)
-        app.screen.dismiss(True)
-        await wait_for(pilot, PracticeScreen)
-        await pilot.press("n")
-        await play_round(pilot, clock)
-        await wait_for(pilot, TlxScreen)
-        await pilot.press("ctrl+q")
-        await pilot.pause()
-    assert app.return_code == 1 and "before surveys of round 1" in app.exit_message
-    log = SessionLog.resume(tmp_path, "P05", durable=False)
-    assert log.pending == ("surveys", 0)
-    app = make_app(policy, layout, tmp_path, "P05", FakeClock(), log=log)
-    async with app.run_test(size=SIZE) as pilot:
-        await wait_for(pilot, StartScreen)
-        await pilot.press("enter")
-        await answer_surveys(pilot)
-        await wait_for(pilot, RoundScreen)
-        assert app.screen.title_text == "Round 2 of 2"
-        await pilot.press("ctrl+q")
-        await pilot.pause()
-    assert SessionLog.resume(tmp_path, "P05", durable=False).pending == ("round", 1)

@@ -33,7 +33,7 @@ class StartScreen(Screen[bool]):
         pilot: bool = False,
         order_source: str = "counterbalanced",
         details: list[str] | None = None,
-        resume_at: int | None = None,
+        resume_text: str | None = None,
         **kwargs,
     ) -> None:
         super().__init__(**kwargs)
@@ -42,7 +42,8 @@ class StartScreen(Screen[bool]):
         self.pilot = pilot
         self.order_source = order_source
         self.details = details or []
-        self.resume_at = resume_at
+        self.resume_text = resume_text
+        """What a resumed session continues with ("round 2", "the surveys of round 1", ...), else None."""
         self.ready = False
         self.status = "Preparing ..."
         """True once the policy and the session log are ready; Begin waits for it."""
@@ -51,14 +52,11 @@ class StartScreen(Screen[bool]):
         lines = [f"[b]Participant[/b]  {self.participant}" + ("   [reverse] PILOT [/reverse]" if self.pilot else "")]
         lines.append(f"[b]Condition order[/b] ({self.order_source})")
         for i, cond in enumerate(self.condition_order):
-            mark = ""
-            if self.resume_at is not None and i < self.resume_at:
-                mark = "  (done)"
-            lines.append(f"  Round {i + 1}: {CONDITION_NAMES.get(cond, cond)}{mark}")
+            lines.append(f"  Round {i + 1}: {CONDITION_NAMES.get(cond, cond)}")
         lines.extend(self.details)
-        if self.resume_at is not None:
+        if self.resume_text is not None:
             lines.append("")
-            lines.append(f"[b]Resuming[/b] at round {self.resume_at + 1}.")
+            lines.append(f"[b]Resuming[/b] with {self.resume_text}.")
         with Center():
             with Vertical(id="start-box", classes="panel-box"):
                 yield Static("[b]Supervising a robot while playing a memory game[/b]", classes="box-title")

@@ -1,0 +1,133 @@
+"""`handover study`: argument checks, refusing to overwrite, and the app it builds."""
+
+from __future__ import annotations
+
+import pytest
+
+from core.session import SessionLog, read_journal
+from core.study import StudyConfig
+from tui.cli import build_parser, main
+from tui.commands.study import build_app
+from tui.screens.onboarding import OnboardingScreen
+from tui.screens.start import StartScreen
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
+
+
+def args(*argv):
+    return build_parser().parse_args(["study", *argv])
+
+
+def one_error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("handover: error: ")
+    return lines[0]
+
+
+def make_session(folder, participant="P07"):
+    from core.layout import load_layout
+    from core.resources import default_layout_path
+
+    log = SessionLog.create(folder, participant, StudyConfig(), load_layout(default_layout_path()),
+                            {"sha256": "0" * 64, "seed": 0, "episodes": 9000}, ["robot", "human"], durable=False)
+    log.close()
+
+
+def test_an_existing_session_is_never_overwritten(tmp_path, capsys):
+    make_session(tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.glob("P07.*")}
+    assert set(before) == {"P07.json", "P07.jsonl"}
+    code = main(["study", "--participant", "P07", "--sessions-dir", str(tmp_path)])
+    assert code == 2
+    line = one_error_line(capsys)
+    assert "session P07 already exists" in line and "--resume P07" in line
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("P07.*")} == before
+
+
+def test_only_the_json_record_left_still_blocks(tmp_path, capsys):
+    (tmp_path / "P08.json").write_text("{}")
+    assert main(["study", "--participant", "P08", "--sessions-dir", str(tmp_path)]) == 2
+    assert "already exists" in one_error_line(capsys)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--resume", "P09"], "no session P09 to resume"),
+        (["--participant", "P09", "--order", "robot"], "expected robot,human or human,robot"),
+        (["--participant", "P 9"], "participant id must be"),
+        ([], "give the participant id"),
+        (["--participant", "P09", "--config", "nope.yaml"], "nope.yaml: no such file"),
+        (["--participant", "P09", "--set", "round_s=-1"], "round_s"),
+        (["--participant", "Pxx"], "no number to counterbalance by"),
+    ],
+)
+def test_bad_arguments_are_one_line_errors(tmp_path, capsys, argv, message):
+    assert main(["study", "--sessions-dir", str(tmp_path), *argv]) == 2
+    assert message in one_error_line(capsys)
+    assert not list(tmp_path.glob("P09*"))
+
+
+def test_resume_keeps_the_logged_settings(tmp_path, capsys):
+    make_session(tmp_path)
+    assert main(["study", "--resume", "P07", "--sessions-dir", str(tmp_path), "--order", "human,robot"]) == 2
+    assert "keeps the settings it started with" in one_error_line(capsys)
+
+
+def test_defaults_paper_config_and_counterbalanced_order(tmp_path):
+    app = build_app(args("--participant", "P07", "--sessions-dir", str(tmp_path)))
+    assert app.config == StudyConfig()  # studies/paper.yaml holds the paper's settings = the defaults
+    assert app.config.round_s == 120 and app.config.metric == "hucb"
+    assert app.condition_order == ["robot", "human"]  # odd number: robot first
+    assert app.order_source == "counterbalanced from P07" and not app.pilot
+    app = build_app(args("--participant", "P07", "--sessions-dir", str(tmp_path), "--order", "human,robot", "--pilot"))
+    assert app.condition_order == ["human", "robot"] and app.pilot
+    assert app.order_source == "given with --order"
+    assert not list(tmp_path.glob("P07*"))  # nothing is written before the app runs
+
+
+async def test_app_trains_in_a_worker_creates_the_log_and_quits_resumably(tmp_path, capsys):
+    argv = ("--participant", "P10", "--sessions-dir", str(tmp_path), "--set", "episodes=40", "--set", "round_s=2", "--pilot")
+    app = build_app(args(*argv), autotick=False, log_options={"durable": False})
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        await app.workers.wait_for_complete()
+        for _ in range(20):
+            await pilot.pause()
+            if isinstance(app.screen, StartScreen) and app.screen.ready:
+                break
+        assert app.screen.ready and "Policy ready" in app.screen.status
+        assert (tmp_path / "P10.jsonl").exists()
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert app.return_code == 1
+    assert app.exit_message.startswith("session P10 stopped before round 1;")
+    assert "Resume with: handover study --resume P10 --sessions-dir" in app.exit_message
+    header = read_journal(tmp_path / "P10.jsonl")[0][0]
+    assert header["pilot"] is True and header["config"]["round_s"] == 2.0 and header["policy"]["episodes"] == 40
+    assert header["condition_order"] == ["human", "robot"]  # P10 is even
+
+    # The same id again: refused, one line; the logged session is resumable instead.
+    assert main(["study", "--participant", "P10", "--sessions-dir", str(tmp_path)]) == 2
+    assert "--resume P10" in one_error_line(capsys)
+    app = build_app(args("--resume", "P10", "--sessions-dir", str(tmp_path)), autotick=False,
+                    log_options={"durable": False})
+    assert app.pilot and app.config.round_s == 2.0 and app.condition_order == ["human", "robot"]
+    async with app.run_test(size=(160, 50)) as pilot:
+        await app.workers.wait_for_complete()
+        for _ in range(20):
+            await pilot.pause()
+            if app.screen.ready:
+                break
+        assert app.screen.ready  # the cached policy matches the logged hash
+        await pilot.press("enter")
+        await pilot.pause()
+        assert isinstance(app.screen, OnboardingScreen)  # no round played yet: instructions again
+        await pilot.press("ctrl+q")
+        await pilot.pause()
+    assert app.session.pending == ("round", 0)
