@@ -405,7 +405,12 @@ class StudyApp(App[int]):
         mid_round = self.session.round_in_progress is not None
         path = self.session.journal_path
         self.session.close()
-        where = f"during round {step[1] + 1}" if mid_round else f"before {step_text(step)}"
+        if mid_round:
+            where = f"during round {step[1] + 1}"
+        elif self.stage in ("onboarding", "practice"):
+            where = f"during the {self.stage} (before round 1)"
+        else:
+            where = f"before {step_text(step)}"
         self.exit_message = (
             f"session {self.participant} stopped {where}; every event so far is in {path}. "
             f"Resume with: {resume_hint(self.participant, self.sessions_dir)}"
