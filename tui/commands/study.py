@@ -27,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("--resume", metavar="ID", help="continue an interrupted session at the next round boundary")
     p.add_argument("--order", metavar="A,B", help="condition order instead of counterbalancing, e.g. robot,human")
     p.add_argument("--no-heatmap", action="store_true", help="hide the confidence heatmaps during the rounds")
-    p.add_argument("--mono", action="store_true", help="glyph shades instead of colours")
+    p.add_argument("--mono", "--no-color", dest="mono", action="store_true", help="glyph shades instead of colours")
     p.set_defaults(run=run)
 
 
