@@ -20,6 +20,7 @@ class Host(App):
         super().__init__()
         self.form = screen
         self.results: list = []
+        self.animation_level = "none"  # scrolling to the focused field without waiting on animations
 
     def on_mount(self) -> None:
         self.push_screen(self.form, self.results.append)
@@ -34,7 +35,7 @@ async def type_text(pilot, text: str) -> None:
 async def test_tlx_typed_answers_give_the_mean_as_score():
     app = Host(TlxScreen(1))
     answers = {"mental": 70, "physical": 5, "temporal": 55, "performance": 0, "effort": 65, "frustration": 4}
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         for i, value in enumerate(answers.values()):
             await type_text(pilot, str(value))
@@ -50,7 +51,7 @@ async def test_tlx_typed_answers_give_the_mean_as_score():
 
 async def test_tlx_refuses_out_of_range_and_missing_answers():
     app = Host(TlxScreen(2))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         screen = app.screen
         await type_text(pilot, "150")
@@ -89,7 +90,7 @@ async def test_tlx_refuses_out_of_range_and_missing_answers():
 async def test_sus_digits_answer_and_advance_then_score():
     answers = [5, 1, 4, 2, 5, 1, 4, 2, 5, 3]
     app = Host(SusScreen(1))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         await pilot.press(*[str(a) for a in answers])  # each digit answers and moves on
         await pilot.pause()
@@ -103,7 +104,7 @@ async def test_sus_digits_answer_and_advance_then_score():
 
 async def test_sus_names_unanswered_items_and_arrows_change_an_answer():
     app = Host(SusScreen(2))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         screen = app.screen
         await pilot.press("4", "2")  # items 1 and 2
@@ -122,7 +123,7 @@ async def test_sus_names_unanswered_items_and_arrows_change_an_answer():
 
 async def test_sus_click_picks_an_answer():
     app = Host(SusScreen(1))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         likert = app.screen.query_one("#sus-likert-0", Likert)
         # " [1]  [2]  [3] ..." after the left anchor and a space; click the 4th box.
@@ -138,7 +139,7 @@ async def test_sus_click_picks_an_answer():
 
 async def test_final_survey_asks_by_round_and_stores_by_condition():
     app = Host(FinalSurveyScreen(["human", "robot"]))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         screen = app.screen
         labels = [str(b.label) for b in screen.query_one("#more_effort").query("RadioButton")]
@@ -157,7 +158,7 @@ async def test_final_survey_asks_by_round_and_stores_by_condition():
 
 async def test_final_survey_requires_the_choices():
     app = Host(FinalSurveyScreen(["robot", "human"]))
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(90, 30)) as pilot:
         await pilot.pause()
         screen = app.screen
         await pilot.press("enter")  # only the first question

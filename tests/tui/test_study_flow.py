@@ -54,7 +54,7 @@ def cache(tmp_path, monkeypatch):
 def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, **cfg):
     config = StudyConfig(round_s=ROUND_S, episodes=200, handover_fraction=0.4, **cfg)
     order = log.condition_order if log is not None else condition_order(participant)
-    return StudyApp(
+    app = StudyApp(
         config=config,
         layout=layout,
         participant=participant,
@@ -66,6 +66,8 @@ def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, 
         autotick=False,
         log_options={"durable": False},
     )
+    app.animation_level = "none"  # no waiting on scroll animations between key presses
+    return app
 
 
 async def wait_for(pilot, screen_type):
