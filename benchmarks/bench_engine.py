@@ -106,7 +106,7 @@ def main() -> None:
     ref, rsteps, rdt = rate(train_env_reference, world, envs[:4], short, np.random.default_rng(0))
     print(f"straightforward per-step Python loop: {ref / 1e6:.3f} M steps/s ({rsteps:,} steps in {rdt:.2f} s)")
     print(f"ratio engine / straightforward loop: {fast / ref:.0f}x (target >= 30x); "
-          f"engine / numpy vectorised: {fast / vec:.1f}x")
+          f"numpy vectorised / straightforward loop: {vec / ref:.1f}x; engine / numpy vectorised: {fast / vec:.1f}x")
 
     out = subprocess.run([sys.executable, __file__, "--child", "--envs", str(args.envs), "--episodes",
                           str(args.episodes)], capture_output=True, text=True, check=True)

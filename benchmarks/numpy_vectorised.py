@@ -1,9 +1,9 @@
 """Benchmark-only: Q-learning vectorised with numpy across a batch of environments.
 
 Kept to measure the design choice in core/train.py: one numpy operation per
-step over all environments was the first implementation; it reached 0.6-1.1 M steps/s here
-(bench_engine.py prints it), a third of the target or less, so the engine compiles its
-per-step kernel with numba instead. Same algorithm and bookkeeping, but it
+step over all environments was the first implementation; it reached only
+4-8x the straightforward per-step loop here (bench_engine.py prints it), where
+30x is the target, so the engine compiles its per-step kernel with numba instead. Same algorithm and bookkeeping, but it
 draws its random numbers differently, so its tables differ from the engine's.
 
 All environments of a batch share the layout's transition table and differ in

@@ -4,9 +4,9 @@ One environment's training is a strictly sequential loop (every update reads
 the values the previous one wrote), so the batch of environments is spread
 over cores while each environment runs a compiled per-step kernel. The same
 kernel function, interpreted by CPython, is the straightforward per-step loop
-the benchmark compares against (``train_env_reference``); a numpy version
-vectorised across environments reached only 0.6-1.1 M steps/s here, a
-third of the target or less (benchmarks/bench_engine.py prints both).
+the benchmark compares against (``train_env_reference``). A numpy version
+vectorised across environments reached only 4-8x that loop here, where 30x
+is the target (benchmarks/bench_engine.py measures all three).
 
 Bookkeeping (paper III-C): per-episode visit counts, a Welford running
 mean/variance of every Q(s, a) stream, and a ring buffer of the last N values
