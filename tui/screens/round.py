@@ -30,23 +30,6 @@ CONDITION_HINT = {
 }
 
 
-class RoundView(SupervisionView):
-    """SupervisionView that ignores its deferred redraws once its screen is gone.
-
-    SupervisionView updates the heatmap and the status bar one frame after a
-    clock move (`call_after_refresh`); the last move of a round dismisses the
-    screen before that frame, and the late update would find no status bar.
-    """
-
-    def _sync_heatmap(self) -> None:
-        if self.is_attached and not self._closing:
-            super()._sync_heatmap()
-
-    def _sync_status(self) -> None:
-        if self.is_attached and not self._closing:
-            super()._sync_status()
-
-
 @dataclass(frozen=True)
 class RoundResult:
     """What a finished round hands back to the study flow."""
@@ -106,7 +89,7 @@ class RoundScreen(Screen[RoundResult]):
         yield Footer()
 
     def _make_view(self) -> SupervisionView:
-        return RoundView(
+        return SupervisionView(
             self.engine,
             self.policy,
             self.cards,
