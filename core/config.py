@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from .errors import InputError
+from .files import read_text
 
 
 @dataclass(frozen=True)
@@ -205,12 +206,7 @@ def load_config(path: str | Path, settings: Settings | None = None) -> Settings:
     """Read a YAML experiment file onto settings (defaults if None)."""
     settings = settings or Settings()
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read: {exc}") from None
+    text = read_text(path, "experiment config", 1 << 20)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 from .errors import InputError
+from .files import read_text
 
 HEADINGS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 """Headings clockwise from north; the index is the heading number."""
@@ -380,26 +381,4 @@ def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
 
 def load_layout(path: str | Path) -> Layout:
     """Read and validate a layout file, or raise InputError naming it."""
-    path = Path(path)
-    try:
-        if path.is_dir():
-            raise InputError(path, "is a directory, not a layout file")
-        # Bounded read: a FIFO or /dev/zero must not hang or fill memory.
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except IsADirectoryError:
-        raise InputError(path, "is a directory, not a layout file") from None
-    except PermissionError:
-        raise InputError(path, "permission denied") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(path, f"cannot read ({getattr(exc, 'strerror', None) or exc})") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise InputError(path, f"file is larger than {MAX_FILE_BYTES // 1024} KiB; not a layout")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw.count(b"\n", 0, exc.start) + 1
-        raise InputError(path, f"not a text file (invalid UTF-8 at byte {exc.start})", line) from None
-    return parse_layout(text, path)
+    return parse_layout(read_text(path, "layout file", MAX_FILE_BYTES), Path(path))

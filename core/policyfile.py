@@ -8,7 +8,6 @@ simulated supervisor.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import zipfile

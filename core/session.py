@@ -29,6 +29,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from . import __version__
 from .errors import InputError
+from .files import read_text
 from .study import CONDITIONS, check_participant
 from .surveys import TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
@@ -546,16 +547,7 @@ def _layout_info(layout: Any) -> dict[str, Any]:
 def load_session(path: str | Path) -> dict:
     """Read and validate a session record (`P07.json`), or InputError."""
     path = Path(path)
-    try:
-        if path.stat().st_size > MAX_JSON_BYTES:
-            raise InputError(path, "file is larger than 64 MiB; not a session log")
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text file (invalid UTF-8)") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    text = read_text(path, "session log", MAX_JSON_BYTES)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

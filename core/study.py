@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from .errors import InputError
+from .files import read_text
 from .round import RoundConfig
 
 METRICS = ("count", "choice_difficulty", "gaussian_choice_difficulty", "hucb")
@@ -212,20 +213,7 @@ def load_study_config(path: str | Path) -> StudyConfig:
     A relative `layout:` path is resolved against the config file's folder.
     """
     path = Path(path)
-    try:
-        if path.is_dir():
-            raise InputError(path, "is a directory, not a study config")
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise InputError(path, "file is larger than 1 MiB; not a study config")
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except PermissionError:
-        raise InputError(path, "permission denied") from None
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text file (invalid UTF-8)") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    text = read_text(path, "study config", MAX_FILE_BYTES)
     cfg = parse_study_config(text, path)
     lay = Path(cfg.layout)
     if (lay.suffix in (".yaml", ".yml") or len(lay.parts) > 1) and not lay.is_absolute():

@@ -1,7 +1,6 @@
 """Policy files: round trip, refusals, cache."""
 
 import json
-import zipfile
 
 import numpy as np
 import pytest

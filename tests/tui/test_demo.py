@@ -13,7 +13,7 @@ from core.policyfile import train_policy
 from core.resources import default_layout_path
 from tui.cli import main
 from tui.demo_app import DemoApp
-from tui.widgets import HeatmapView, SupervisionView
+from tui.widgets import HeatmapView
 
 SIZE = (160, 50)
 TINY = Settings(train=TrainConfig(episodes=60))

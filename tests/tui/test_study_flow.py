@@ -127,7 +127,7 @@ async def test_whole_session_writes_a_valid_counterbalanced_log(policy, layout, 
         assert app.screen.ready  # policy given: the log exists already
         assert (tmp_path / "P02.jsonl").exists()
         await pilot.press("enter")
-        onboarding = await wait_for(pilot, OnboardingScreen)
+        await wait_for(pilot, OnboardingScreen)
         for _ in range(len(onboarding_pages())):
             await pilot.press("enter")
         practice = await wait_for(pilot, PracticeScreen)

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the real imports stay inside the functions: --help must be fast
+    from core.config import Settings
+    from core.layout import Layout
 
 
 def add_settings_args(p: argparse.ArgumentParser) -> None:

@@ -26,7 +26,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import json
     from pathlib import Path
 
     from core.errors import InputError
