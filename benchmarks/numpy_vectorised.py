@@ -16,52 +16,18 @@ buffer of the last N values of every Q(s, a).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from core.config import Settings
+from core.train import TrainedTables
 from core.world import EnvSpec, World
 
 Progress = Callable[[int, int], None]
 """progress(done, total) callback; done/total count episodes over the batch."""
 
 _RAND_BLOCK = 256  # iterations of random numbers drawn per Generator call
-
-
-@dataclass
-class TrainedTables:
-    """What training leaves behind for a batch of E environments (S states, 3 actions)."""
-
-    q: np.ndarray
-    """(E, S, 3) Q-values."""
-    visits: np.ndarray
-    """(E, S) episodes in which each state was visited (at most one count per episode)."""
-    w_n: np.ndarray
-    """(E, S, 3) number of updates of each Q(s, a) (Welford count)."""
-    w_mean: np.ndarray
-    """(E, S, 3) running mean of the Q(s, a) values after each update."""
-    w_m2: np.ndarray
-    """(E, S, 3) running sum of squared deviations (Welford M2)."""
-    hist: np.ndarray
-    """(E, S, 3, N) ring buffer of the last N values of Q(s, a)."""
-    hist_n: np.ndarray
-    """(E, S, 3) values ever written to the ring buffer (next slot = hist_n % N)."""
-    steps: int
-    """Training steps taken over the whole batch."""
-
-    @property
-    def n_envs(self) -> int:
-        return self.q.shape[0]
-
-    def env(self, i: int) -> "TrainedTables":
-        """The tables of environment i as a batch of one."""
-        sl = slice(i, i + 1)
-        return TrainedTables(
-            self.q[sl], self.visits[sl], self.w_n[sl], self.w_mean[sl], self.w_m2[sl],
-            self.hist[sl], self.hist_n[sl], self.steps,
-        )
 
 
 def terminal_cells(world: World, envs: list[EnvSpec]) -> tuple[np.ndarray, np.ndarray]:
