@@ -85,7 +85,7 @@ class EvaluateConfig:
     sweep: tuple[float, ...] = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.40, 0.50)
     """Flagged fractions of the threshold sweep (beyond the paper)."""
     chunk: int = 0
-    """Environments whose tables are held in memory at once; 0 = as many as fit in 512 MiB."""
+    """Environments whose tables are held in memory at once; 0 = as many as fit in 256 MiB."""
 
 
 @dataclass(frozen=True)

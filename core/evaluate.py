@@ -17,7 +17,7 @@ from .train import train_batch, table_bytes
 from .world import EnvSpec, World, draw_envs
 
 RESULTS_SCHEMA = 1
-CHUNK_BYTES = 512 * 1024 * 1024
+CHUNK_BYTES = 256 * 1024 * 1024  # training tables per batch; evaluation temporaries come on top
 
 PAPER = {
     "source": "Fig. 5 and Section III-E of the paper; '-' where the text gives no number",
