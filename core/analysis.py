@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -95,22 +96,57 @@ class LoadResult:
     """One line per bad file skipped (with --skip-bad)."""
     skipped_pilot: list[str] = field(default_factory=list)
     """Pilot logs left out."""
+    skipped_reports: list[str] = field(default_factory=list)
+    """Report JSONs of earlier runs found among the paths (not logs)."""
 
 
 # -- finding and reading files ------------------------------------------------
 
-def collect_files(paths: list[str | Path]) -> list[Path]:
-    """Files named, plus every ``*.json`` under directories named (sorted)."""
+def _walk_logs(root: Path, problems: list[InputError]) -> list[Path]:
+    """``*.json`` files under root, sorted; hidden files and folders are not logs.
+
+    A folder that cannot be listed is a problem (appended), never silently
+    left out: the sessions in it would vanish from the analysis.
+    """
+    found: list[Path] = []
+
+    def onerror(exc: OSError) -> None:
+        where = exc.filename or root
+        problems.append(InputError(where, f"cannot read this directory: {exc.strerror or exc}"))
+
+    for folder, dirs, files in os.walk(root, onerror=onerror):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        base = Path(folder)
+        for name in files:
+            q = base / name
+            if name.endswith(".json") and not name.startswith(".") and q.is_file():
+                found.append(q)
+    return sorted(found)
+
+
+def collect_files(paths: list[str | Path], problems: list[InputError] | None = None) -> list[Path]:
+    """Files named, plus every ``*.json`` under directories named (sorted).
+
+    An unreadable directory inside a folder raises an InputError, or, when
+    ``problems`` is given (--skip-bad), is appended there and left out.
+    """
     out: list[Path] = []
     for raw in paths:
         p = Path(raw)
         if p.is_dir():
-            found = sorted(q for q in p.rglob("*.json") if q.is_file() and not q.name.startswith("."))
-            if not found:
+            found_problems: list[InputError] = []
+            found = _walk_logs(p, found_problems)
+            if found_problems:
+                if problems is None:
+                    raise found_problems[0]
+                problems.extend(found_problems)
+            if not found and not found_problems:
                 raise InputError(p, "no session logs (*.json) in this directory")
             out.extend(found)
         elif p.is_file():
             out.append(p)
+        elif p.exists():
+            raise InputError(p, "not a regular file or directory")
         else:
             raise InputError(p, "no such file or directory")
     seen: set[Path] = set()
@@ -137,18 +173,25 @@ def read_json(path: Path) -> Any:
     if b"\x00" in raw:
         raise InputError(path, "binary file, not a session log")
     try:
-        text = raw.decode("utf-8")
+        # A byte-order mark (some Windows editors add one) is not part of the log.
+        text = raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(path, "binary or non-UTF-8 file, not a session log") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
+        if path.suffix == ".jsonl" and exc.msg == "Extra data":
+            raise InputError(path, "a session journal (*.jsonl), not a session record: give the "
+                             f"record {path.with_suffix('.json').name} instead") from None
         # A cut-off file fails at its very end, or inside its last string.
         if exc.pos >= len(text.rstrip()) or exc.msg.startswith("Unterminated string"):
             raise InputError(path, "truncated JSON: the file ends before the log does", line=exc.lineno) from None
         raise InputError(path, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
     except RecursionError:
         raise InputError(path, "JSON nested too deeply") from None
+    except ValueError as exc:
+        # e.g. an integer of thousands of digits (Python's int-string conversion limit)
+        raise InputError(path, f"not a usable session log: {str(exc).split(';')[0]}") from None
 
 
 # -- validation ---------------------------------------------------------------
@@ -217,7 +260,9 @@ def parse_session(data: Any, path: str | Path) -> SessionRecord:
     _need(isinstance(data, dict), path, "not a session log: the top level must be a JSON object")
     _need("schema" in data, path, "not a session log: no 'schema' key")
     schema = data["schema"]
-    _need(schema == SCHEMA and not isinstance(schema, bool), path,
+    _need(isinstance(schema, int) and not isinstance(schema, bool), path,
+          f"schema must be a whole number (this version reads schema {SCHEMA}), got {schema!r}")
+    _need(schema == SCHEMA, path,
           f"session-log schema {schema!r} is not supported (this version reads schema {SCHEMA})")
     validator = _session_validator()
     if validator is not None:
@@ -290,21 +335,44 @@ def parse_session(data: Any, path: str | Path) -> SessionRecord:
     )
 
 
+def is_report(data: Any) -> bool:
+    """True for a report JSON this module wrote (not a session log)."""
+    return (isinstance(data, dict) and "hypotheses" in data and "table" in data
+            and "participant" not in data and "rounds" not in data)
+
+
 def load_session(path: str | Path) -> SessionRecord:
     """Read and check one log file."""
     return parse_session(read_json(Path(path)), path)
+
+
+class NoSessionsError(InputError):
+    """Nothing left to analyse; ``loaded`` says what was skipped and why."""
+
+    def __init__(self, source, message: str, loaded: "LoadResult"):
+        super().__init__(source, message)
+        self.loaded = loaded
 
 
 def load_sessions(paths: list[str | Path], include_pilot: bool = False, skip_bad: bool = False) -> LoadResult:
     """Every log under ``paths``; a bad file raises unless ``skip_bad``.
 
     Two usable logs of the same participant are refused: merging them or
-    picking one would be a silent choice about someone's data.
+    picking one would be a silent choice about someone's data. A report JSON
+    of an earlier run (e.g. ``--out`` into the sessions folder) is not a log
+    and is left out, named in ``skipped_reports``.
     """
     result = LoadResult()
-    for p in collect_files(paths):
+    problems: list[InputError] | None = [] if skip_bad else None
+    files = collect_files(paths, problems)
+    result.skipped_bad.extend(str(e) for e in problems or [])
+    for p in files:
         try:
-            rec = load_session(p)
+            data = read_json(p)
+            if is_report(data):
+                result.skipped_reports.append(str(p))
+                continue
+            rec = parse_session(data, p)
         except InputError as exc:
             if not skip_bad:
                 raise
@@ -415,15 +483,46 @@ def analyze_paths(paths: list[str | Path], include_pilot: bool = False, skip_bad
             why.append(f"{len(loaded.skipped_pilot)} pilot log(s) left out (add --include-pilot to use them)")
         if loaded.skipped_bad:
             why.append(f"{len(loaded.skipped_bad)} bad file(s) skipped")
+        if loaded.skipped_reports:
+            why.append(f"{len(loaded.skipped_reports)} analysis report(s) left out")
         where = ", ".join(str(p) for p in paths)
-        raise InputError(where, "no sessions to analyse" + (": " + "; ".join(why) if why else ""))
+        raise NoSessionsError(where, "no sessions to analyse" + (": " + "; ".join(why) if why else ""), loaded)
     report = build_report(loaded.sessions, [s.path for s in loaded.sessions], include_pilot)
     return report, loaded
 
 
-def write_report(report: dict[str, Any], path: str | Path) -> None:
-    """Write the report JSON (atomically, so a reader never sees half of it)."""
+def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> None:
+    """Refuse an output file that would replace a session log (an input or any other)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    if path.is_dir():
+        raise InputError(path, "is a directory; --out takes a file name, e.g. report.json")
+    target = path.resolve()
+    if any(Path(q).resolve() == target for q in inputs):
+        raise InputError(path, "is one of the session logs being analysed; refusing to overwrite it with the report")
+    if path.is_file():
+        try:
+            data = read_json(path)
+        except InputError:
+            return  # not JSON: an ordinary file the user chose to replace
+        if isinstance(data, dict) and ("participant" in data or "rounds" in data):
+            raise InputError(path, "holds a session log; refusing to overwrite it with the report")
+
+
+def write_report(report: dict[str, Any], path: str | Path, inputs: list[str | Path] = ()) -> None:
+    """Write the report JSON (atomically, so a reader never sees half of it).
+
+    Never replaces a session log: ``check_output_path`` first. File-system
+    failures are an InputError naming the path.
+    """
+    path = Path(path)
+    check_output_path(path, inputs)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise InputError(path, f"cannot write the report: {exc.strerror or exc}") from None

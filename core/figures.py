@@ -62,7 +62,7 @@ def _panel(ax, report: dict[str, Any], measure: str, title: str) -> None:
     y = top * 1.08
     ax.plot([0, 0, 1, 1], [y, y * 1.03, y * 1.03, y], color="black", linewidth=1)
     mark = stars(p)
-    ptext = f"p = {p:.3f}" if p is not None else "p undefined"
+    ptext = "p undefined" if p is None else "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
     ax.text(0.5, y * 1.05, f"{mark}  ({ptext})", ha="center", va="bottom", fontsize=9)
     ax.set_ylim(0, y * 1.25)
     ax.set_xticks(xs, [LABELS["robot"], LABELS["human"]])
@@ -82,7 +82,8 @@ def make_figure(report: dict[str, Any], name: str, path: str | Path) -> Path:
         for ax, (measure, title) in zip(axes, panels):
             _panel(ax, report, measure, title)
         pilot = " (includes pilot data)" if report.get("pilot_included") else ""
-        fig.suptitle(f"{suptitle}, {report['sessions']} sessions{pilot}", fontsize=11)
+        n = report["sessions"]
+        fig.suptitle(f"{suptitle}, {n} session{'' if n == 1 else 's'}{pilot}", fontsize=11)
         fig.text(0.5, 0.01, f"Bars: means; error bars: {ERROR_BARS}; marks: one-tailed paired t-test",
                  ha="center", fontsize=8)
         fig.tight_layout(rect=(0, 0.04, 1, 1))
@@ -95,6 +96,20 @@ def make_figure(report: dict[str, Any], name: str, path: str | Path) -> Path:
 
 def write_figures(report: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """fig6.png and fig7.png in ``out_dir`` (created if needed)."""
+    from .errors import InputError
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    return [make_figure(report, name, out / f"{name}.png") for name in FIGURES]
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "not a directory; --plots takes a folder for fig6.png and fig7.png")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(out, f"cannot create the figures folder: {exc.strerror or exc}") from None
+    paths = []
+    for name in FIGURES:
+        target = out / f"{name}.png"
+        try:
+            paths.append(make_figure(report, name, target))
+        except OSError as exc:
+            raise InputError(target, f"cannot write the figure: {exc.strerror or exc}") from None
+    return paths

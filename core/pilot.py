@@ -534,6 +534,15 @@ def run_pilot(n: int, policy, cfg, seed: int = 0, sessions_dir: str | Path | Non
 
         clash = [pid for pid in (participant_id(k, n) for k in range(1, n + 1))
                  if any(q.exists() for q in session_paths(sessions_dir, pid))]
+        # The same participant number at another id width (SIM01 of a 12-participant run, SIM001 of a
+        # 100-participant one) is the same simulated person under the same seed: a silent duplicate.
+        folder = Path(sessions_dir)
+        if not clash and folder.is_dir():
+            import re
+
+            numbered = re.compile(r"SIM(\d+)\.jsonl?")
+            clash = sorted({q.stem for q in folder.iterdir()
+                            if (m := numbered.fullmatch(q.name)) and 1 <= int(m.group(1)) <= n})
         if clash:
             raise InputError(sessions_dir, f"already holds session {clash[0]}"
                              f"{f' and {len(clash) - 1} more' if len(clash) > 1 else ''}; pilot sessions are never "

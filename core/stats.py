@@ -61,6 +61,21 @@ def _f(x) -> float:
     return float(x) if x is not None else math.nan
 
 
+def _constant_differences(a: np.ndarray, b: np.ndarray) -> bool:
+    """The differences a - b have no spread, up to floating-point rounding.
+
+    Scores such as raw TLX (a mean of six ratings) are not exact in binary:
+    ``(x + 5) - x`` can differ from 5 in the last bits, and a t-test on such
+    "differences" divides by a rounding error (t ~ 1e15). A spread below
+    1e-9 of the values' magnitude is treated as none.
+    """
+    d = a - b
+    if d.size == 0:
+        return False
+    scale = max(1.0, float(np.max(np.abs(a))), float(np.max(np.abs(b))))
+    return float(np.ptp(d)) <= 1e-9 * scale
+
+
 def paired_t(a, b, alternative: str = "greater") -> TestResult:
     """One-tailed paired t-test of a - b (scipy.stats.ttest_rel)."""
     from scipy import stats
@@ -73,12 +88,13 @@ def paired_t(a, b, alternative: str = "greater") -> TestResult:
     if n < 2:
         return TestResult(math.nan, math.nan, math.nan)
     d = a - b
-    if np.all(d == d[0]):
-        # No spread: scipy would warn and give nan; a constant nonzero
-        # difference is as decisive as it gets, a zero one says nothing.
-        if d[0] == 0:
+    if _constant_differences(a, b):
+        # No spread: a constant nonzero difference is as decisive as it gets
+        # (scipy: t = +-inf, p = 0 or 1), a zero one says nothing.
+        m = float(np.mean(d))
+        if abs(m) <= 1e-9 * max(1.0, float(np.max(np.abs(a))), float(np.max(np.abs(b)))):
             return TestResult(math.nan, float(n - 1), math.nan)
-        t = math.copysign(math.inf, d[0])
+        t = math.copysign(math.inf, m)
         hit = (t > 0) == (alternative == "greater")
         return TestResult(t, float(n - 1), 0.0 if hit else 1.0)
     with warnings.catch_warnings():
@@ -103,12 +119,11 @@ def welch_t(a, b, alternative: str = "greater") -> TestResult:
 
 def cohens_dz(a, b) -> float:
     """Cohen's d_z: mean of the paired differences a - b over their sample SD."""
-    d = np.asarray(a, float) - np.asarray(b, float)
-    if d.size < 2:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = a - b
+    if d.size < 2 or _constant_differences(a, b):
         return math.nan
     sd = float(np.std(d, ddof=1))
-    if sd == 0:
-        return math.nan
     return float(np.mean(d)) / sd
 
 

@@ -34,6 +34,28 @@ def fmt_p(p) -> str:
     return "<0.0001" if p < 0.0001 else f"{p:.4f}"
 
 
+def print_skipped(console, loaded) -> None:
+    """One line per skipped bad file and per report JSON found among the logs (never wrapped)."""
+    for line in loaded.skipped_bad:
+        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False, soft_wrap=True)
+    for path in getattr(loaded, "skipped_reports", []):
+        console.print(f"[yellow]left out analysis report:[/] {path} (not a session log)", highlight=False,
+                      soft_wrap=True)
+
+
+def load_or_explain(args):
+    """analyze_paths, naming every skipped file on stderr when nothing is left (then the error)."""
+    from rich.console import Console
+
+    from core.analysis import NoSessionsError, analyze_paths
+
+    try:
+        return analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
+    except NoSessionsError as exc:
+        print_skipped(Console(stderr=True), exc.loaded)
+        raise
+
+
 def print_report(console, report, loaded) -> None:
     """Rich tables of the participant x condition table, H1-H4 and the forced choices."""
     from rich.table import Table
@@ -42,18 +64,20 @@ def print_report(console, report, loaded) -> None:
 
     pilots = sum(1 for s in loaded.sessions if s.pilot)
     kinds = f"{len(loaded.sessions) - pilots} real, {pilots} pilot"
-    console.print(f"[bold]{report['sessions']} sessions[/] ({kinds}; pilot logs "
+    n = report["sessions"]
+    console.print(f"[bold]{n} session{'' if n == 1 else 's'}[/] ({kinds}; pilot logs "
                   f"{'included' if report['pilot_included'] else 'left out'})")
-    for line in loaded.skipped_bad:
-        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False)
+    print_skipped(console, loaded)
     if loaded.skipped_pilot:
         console.print(f"[yellow]left out {len(loaded.skipped_pilot)} pilot log(s)[/] (use --include-pilot)")
     for s in loaded.sessions:
         if not s.complete:
-            missing = [c for c in ("robot", "human") if c not in s.rounds]
+            missing = [f"{c} round" for c in ("robot", "human") if c not in s.rounds]
+            if s.more_effort is None and s.more_intelligent is None:
+                missing.append("final survey")
             console.print(f"[yellow]incomplete session[/] {s.participant} ({s.path}): finished rounds used; "
                           f"missing {', '.join(missing) or 'nothing'}; "
-                          f"{s.dropped_rounds} unfinished round(s) left out", highlight=False)
+                          f"{s.dropped_rounds} unfinished round(s) left out", highlight=False, soft_wrap=True)
 
     t = Table(title="Participant x condition")
     heads = {"targets_found": "targets", "matches": "matches", "tlx": "TLX", "sus": "SUS",
@@ -105,18 +129,25 @@ def print_report(console, report, loaded) -> None:
 def run(args) -> int:
     from rich.console import Console
 
-    from core.analysis import analyze_paths, write_report
+    from core.analysis import write_report
 
     console = Console()
-    report, loaded = analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
+    report, loaded = load_or_explain(args)
+    # Files first: a closed stdout (`| head`) must not cost the report.
+    figures = []
+    if args.out:
+        write_report(report, args.out, inputs=report["files"])
+    if args.plots:
+        from core.figures import write_figures
+
+        figures = write_figures(report, args.plots)
     print_report(console, report, loaded)
     if args.out:
-        write_report(report, args.out)
         console.print(f"report: {args.out}", highlight=False)
     if args.plots:
-        from core.figures import ERROR_BARS, write_figures
+        from core.figures import ERROR_BARS
 
-        for p in write_figures(report, args.plots):
+        for p in figures:
             console.print(f"figure: {p}", highlight=False)
         console.print(f"(error bars: {ERROR_BARS})")
     return 0

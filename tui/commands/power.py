@@ -23,16 +23,18 @@ def run(args) -> int:
     from rich.table import Table
 
     from core import stats
-    from core.analysis import HYPOTHESES, analyze_paths
+    from core.analysis import HYPOTHESES
     from core.errors import InputError
+
+    from .analyze import load_or_explain, print_skipped
 
     if not 0 < args.power < 1 or not 0 < args.alpha < 1:
         raise InputError("power", "--power and --alpha must be in (0, 1)")
     console = Console()
-    report, loaded = analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
-    for line in loaded.skipped_bad:
-        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False)
-    console.print(f"{report['sessions']} sessions; pilot logs {'included' if report['pilot_included'] else 'left out'}")
+    report, loaded = load_or_explain(args)
+    print_skipped(console, loaded)
+    n = report["sessions"]
+    console.print(f"{n} session{'' if n == 1 else 's'}; pilot logs {'included' if report['pilot_included'] else 'left out'}")
     t = Table(title=f"Participants for {args.power:.0%} power, alpha {args.alpha} one-tailed (paired t, noncentral t)")
     for col in ("", "measure", "direction", "n now", "d_z", "power now", "n needed"):
         t.add_column(col)
@@ -44,10 +46,12 @@ def run(args) -> int:
         now = stats.paired_power(effect, n_now, args.alpha) if effect is not None and n_now >= 2 else None
         need = stats.n_for_power(effect, args.power, args.alpha) if effect is not None else None
         if need is None:
-            need_text = "-" if effect is None else "never (effect not in the hypothesised direction)" if effect <= 0 else "> 1e6"
+            need_text = "-" if effect is None else "never" if effect <= 0 else "> 1e6"
         else:
             need_text = str(need)
         t.add_row(name, measure, r["direction"], str(n_now), "-" if dz is None else f"{dz:.3f}",
                   "-" if now is None else f"{now:.1%}", need_text)
     console.print(t)
+    console.print("never: the observed effect is not in the hypothesised direction; "
+                  "-: undefined (fewer than 2 pairs, or no spread in the differences)", highlight=False)
     return 0
