@@ -204,7 +204,25 @@ def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfi
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or "syntax error"
         raise InputError(source, f"not valid YAML ({problem})", None if mark is None else mark.line + 1) from None
+    _check_duplicate_keys(text, source)
     return study_config_from_dict(data, source, _key_lines(text))
+
+
+def _check_duplicate_keys(text: str, source: str | Path) -> None:
+    """A setting given twice is an error (YAML would silently keep the last one)."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return
+    if not isinstance(root, yaml.MappingNode):
+        return
+    seen: dict[str, int] = {}
+    for k, _ in root.value:
+        if isinstance(k, yaml.ScalarNode):
+            line = k.start_mark.line + 1
+            if k.value in seen:
+                raise InputError(source, f"setting {k.value!r} given twice (first on line {seen[k.value]})", line)
+            seen[k.value] = line
 
 
 def load_study_config(path: str | Path) -> StudyConfig:

@@ -85,6 +85,14 @@ def build_app(args, **app_options):
         for existing in session_paths(sessions, participant):
             if existing.exists():
                 raise InputError(existing, f"session {participant} already exists; continue it with --resume {participant}")
+        # p07 next to P07 is the same person typed twice (and the same file on
+        # case-insensitive file systems): refuse rather than start a second log.
+        if sessions.is_dir():
+            for existing in sorted(sessions.iterdir()):
+                if existing.suffix in (".json", ".jsonl") and existing.stem != participant \
+                        and existing.stem.lower() == participant.lower():
+                    raise InputError(existing, f"session {existing.stem} already exists and differs from {participant} "
+                                               f"only in case; continue it with --resume {existing.stem} or pick another id")
         config_path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
         config = apply_study_overrides(load_study_config(config_path), args.overrides)
         layout = load_layout(resolve_layout(config.layout))

@@ -33,7 +33,8 @@ PAGES = (
     ),
     (
         "The robot",
-        "The robot ◆ has an arrow showing where it faces. It moves by itself, {rate:g} actions a second.\n\n"
+        "The robot is the arrow in the maze (↑ ↗ → ...), pointing where it faces; ◆ marks it on the confidence "
+        "maps. It moves by itself, {rate:g} actions a second.\n\n"
         "  • The ball ● is its target. The trap ✖ catches it for {trap:g} seconds.\n"
         "  • The middle panel shows how confident the robot is in every place and direction "
         "(red = it is unsure there).\n\n"
@@ -62,12 +63,17 @@ PAGES = (
     ),
     (
         "Practice",
-        "Next is a practice without a time limit. Try the memory game and both ways of helping the robot:\n\n"
+        "Next is a practice {practice_length}. Try the memory game and both ways of helping the robot:\n\n"
         "  • press [b]c[/b] to switch between the robot asking and you taking over,\n"
         "  • press [b]n[/b] when you are ready to start the first real round.\n\n"
         "Your first round will be: [b]{first}[/b].",
     ),
 )
+def practice_length(practice_s: float) -> str:
+    """How the instructions describe the practice: untimed, or its length."""
+    return "without a time limit" if practice_s <= 0 else f"of {practice_s:g} seconds"
+
+
 CONDITION_TITLE = {"robot": "robot-initiated (the robot asks)", "human": "human-initiated (you take over with Space)"}
 
 
@@ -87,6 +93,7 @@ class OnboardingScreen(Screen[bool]):
             "rate": float(config.action_rate_hz),
             "trap": float(config.trap_penalty_s),
             "first": CONDITION_TITLE.get(condition_order[0], condition_order[0]),
+            "practice_length": practice_length(float(getattr(config, "practice_s", 0.0))),
         }
         self.page = 0
 
@@ -140,10 +147,14 @@ class PracticeScreen(RoundScreen):
         """Times the participant switched the practice condition."""
 
     def _banner_text(self) -> str:
+        if getattr(self, "_held_at", None) is not None:
+            return super()._banner_text()
         hint = CONDITION_HINT.get(self.condition, self.condition)
         if self.engine.started and self.engine.alarm_active:
             hint = "[b reverse] ALARM [/] the robot needs one action from you (←/→/↑)"
-        return f"[b]Practice[/b] (no time limit · n: start the real round · c: switch condition) · {hint}"
+        duration = float(self.engine.config.duration_s)
+        length = "no time limit" if duration <= 0 else f"{duration:g} s"
+        return f"[b]Practice[/b] ({length} · n: start the real round · c: switch condition) · {hint}"
 
     def on_mount(self) -> None:
         super().on_mount()

@@ -80,6 +80,10 @@ class RoundScreen(Screen[RoundResult]):
         self._t0: float | None = None
         self._timer: Timer | None = None
         self._done = False
+        self._held_at: float | None = None
+        """Round time frozen while the terminal is too small to show the round."""
+        self.holds = 0
+        """Times the round clock was held because the terminal got too small."""
         self.alarms_seen = 0
         """Alarm rings this screen passed to the app (tests check it)."""
 
@@ -107,6 +111,8 @@ class RoundScreen(Screen[RoundResult]):
 
     def _banner_text(self) -> str:
         hint = CONDITION_HINT.get(self.condition, self.condition)
+        if getattr(self, "_held_at", None) is not None:
+            return f"[b]{self.title_text}[/b] · paused: the terminal is too small; enlarge it to go on"
         if self.engine.started and self.engine.alarm_active:
             return f"[b reverse] ALARM [/] {self.title_text}: the robot needs one action from you (←/→/↑)"
         return f"[b]{self.title_text}[/b] · {hint}"
@@ -123,21 +129,55 @@ class RoundScreen(Screen[RoundResult]):
         """Round time from the app's clock (key presses and clicks are stamped with it)."""
         if self._t0 is None:
             return 0.0
+        if self._held_at is not None:
+            return self._held_at
         return max(0.0, self.clock() - self._t0)
 
     def tick(self, t: float | None = None) -> None:
-        """Move the round clock to t (default: now) and redraw; ends the round when due."""
+        """Move the round clock to t (default: now) and redraw; ends the round when due.
+
+        While the terminal is too small to show the round ("terminal too
+        small"), the round clock stands still: the participant cannot see
+        the robot, the alarms or the cards, so the round must not run on.
+        """
         if self._done:
             return
+        self._hold_while_hidden()
         self.view.advance(self.now() if t is None else float(t))
         self._refresh_banner()
         if self.engine.finished:
             self._finish(self.engine.t, "time")
 
+    def _hold_while_hidden(self) -> None:
+        hidden = self.view.too_small
+        if hidden and self._held_at is None and self._t0 is not None:
+            self._held_at = max(0.0, self.clock() - self._t0)
+            self.holds += 1
+            self._journal("round_hold", t=round(self._held_at, 4), reason="terminal too small")
+        elif not hidden and self._held_at is not None:
+            self._t0 = self.clock() - self._held_at
+            self._journal("round_hold_end", t=round(self._held_at, 4))
+            self._held_at = None
+
+    def _journal(self, kind: str, **fields: Any) -> None:
+        session = getattr(self.app, "session", None)
+        note = getattr(session, "note", None)
+        if note is not None:
+            try:
+                note(kind, **fields)
+            except RuntimeError:  # a log already closed (quitting) must not break the screen
+                pass
+
     def _refresh_banner(self) -> None:
         banner = self.query_one("#round-banner", Static)
         banner.update(self._banner_text())
         banner.set_class(bool(self.engine.alarm_active), "-alarm")
+
+    @on(SupervisionView.SizeChecked)
+    def _size_checked(self) -> None:
+        if not self._done:
+            self._hold_while_hidden()
+            self._refresh_banner()
 
     @on(SupervisionView.AlarmRaised)
     def _alarm(self, message: SupervisionView.AlarmRaised) -> None:

@@ -108,7 +108,9 @@ class TlxScale(Widget):
         self.post_message(self.Changed(self, self.value))
 
     def show_missing(self) -> None:
-        self.query_one(".tlx-error", Label).update("Please answer this scale (0 to 100).")
+        """Flag the field on submit: an out-of-range entry keeps its own message."""
+        text = "Enter a whole number from 0 to 100." if self.input.value.strip() else "Please answer this scale (0 to 100)."
+        self.query_one(".tlx-error", Label).update(text)
         self.add_class("-invalid")
 
 
@@ -179,7 +181,10 @@ class TlxScreen(Screen[dict]):
             for scale in missing:
                 scale.show_missing()
             names = ", ".join(TLX_QUESTIONS[s.key]["title"] for s in missing)
+            invalid = [TLX_QUESTIONS[s.key]["title"] for s in missing if s.input.value.strip()]
             self.error = f"Still to answer: {names}."
+            if invalid:
+                self.error += f" Not a whole number from 0 to 100: {', '.join(invalid)}."
             self.query_one("#tlx-message", Static).update(self.error)
             missing[0].input.focus()
             return

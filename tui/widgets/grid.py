@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from rich.cells import cell_len
 from rich.segment import Segment
 from rich.style import Style
 from textual.geometry import Region, Size
@@ -19,6 +20,15 @@ from .glyphs import ARROWS, BALL, TRAP, c256, style
 
 HEADER_LINES = 2
 """Control line and alarm banner, above the maze border."""
+
+ALARM_BANNERS = (
+    " ⚠ HELP: robot unsure, act once ",
+    " ⚠ HELP: unsure, act once ",
+    " ⚠ HELP: act once ",
+    " ⚠ HELP ",
+)
+"""The alarm banner, longest first: the widest that fits the panel is shown
+(a narrow maze, or two-column cells at 120x40, must not cut off "act once")."""
 
 
 class GridView(Widget):
@@ -141,7 +151,9 @@ class GridView(Widget):
             return [Segment("control: ", Style(dim=True)), Segment(f" {who} ", style)]
         if self.alarm:
             style = Style(bold=True, reverse=True) if self.mono else Style(color=c256(231), bgcolor=c256(160), bold=True)
-            return [Segment(" ⚠ HELP: robot unsure, act once ", style)]
+            width = self.size.width or len(ALARM_BANNERS[0])
+            text = next((b for b in ALARM_BANNERS if cell_len(b) <= width), ALARM_BANNERS[-1])
+            return [Segment(text, style)]
         return []
 
     def render_line(self, y: int) -> Strip:

@@ -75,6 +75,13 @@ class SupervisionView(Widget, can_focus=True):
         events: list[dict]
         """Engine events it caused."""
 
+    @dataclass
+    class SizeChecked(Message):
+        """The view became too small to show the panels, or big enough again."""
+
+        too_small: bool
+        """True while "terminal too small" is shown instead of the panels."""
+
     def __init__(
         self,
         engine: Any,
@@ -181,7 +188,10 @@ class SupervisionView(Widget, can_focus=True):
             tw, th = self.min_terminal_size()
             aw, ah = self.app.size
             self.query_one("#too-small", Static).update(f"terminal too small: need at least {tw}x{th}, have {aw}x{ah}")
+        changed = small != self.has_class("-too-small")
         self.set_class(small, "-too-small")
+        if changed and w and h:  # not before the first layout (size 0 x 0)
+            self.post_message(self.SizeChecked(small))
 
     # -- clock --------------------------------------------------------------
     def advance(self, t: float) -> list[dict]:
