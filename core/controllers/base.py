@@ -30,6 +30,9 @@ class HandoverController(ABC):
     """Registry key (`robot`, `human`, `autonomous`, `teleop`, ...)."""
     description: ClassVar[str] = ""
     """One line for `--help` texts and the log."""
+    uses_toggle: ClassVar[bool] = False
+    """True if Space (take / return control) means something to this controller; the
+    apps offer the key in their footer only then."""
 
     def reset(self) -> None:
         """Forget any hand-over in progress (start of a round)."""

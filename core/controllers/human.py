@@ -11,6 +11,7 @@ class HumanInitiated(HandoverController):
 
     name = "human"
     description = "human-initiated: Space takes control, Space hands it back"
+    uses_toggle = True
 
     def __init__(self) -> None:
         self._holding = False

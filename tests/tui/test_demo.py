@@ -184,3 +184,16 @@ def test_bad_policy_file(tmp_path, capsys):
     assert main(["demo", "--policy", str(junk)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "junk.npz" in err[0]
+
+
+@pytest.mark.parametrize("controller, offered", [("human", True), ("robot", False), ("autonomous", False), ("teleop", False)])
+async def test_space_is_offered_only_where_it_hands_over(policy, layout, controller, offered):
+    app = DemoApp(layout, policy=policy, controller=controller, autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        view = await ready(app, pilot)
+        shown = {b.binding.action for b in app.screen.active_bindings.values() if b.enabled}
+        assert ("toggle" in shown) is offered
+        before = app.engine.in_control
+        await pilot.press("space")
+        assert (app.engine.in_control != before) is offered
+        assert view.engine is app.engine

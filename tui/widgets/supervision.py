@@ -265,6 +265,12 @@ class SupervisionView(Widget, can_focus=True):
     def _on_alarm(self, beeps: int) -> None:
         self.post_message(self.AlarmRaised(int(beeps)))
 
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        # Space only where the controller hands control over on it (human-initiated).
+        if action == "toggle":
+            return bool(getattr(self.engine.controller, "uses_toggle", False))
+        return True
+
     def action_toggle(self) -> None:
         out = self.engine.human_toggle(self.clock())
         self.sync()
