@@ -156,11 +156,21 @@ async def test_trains_with_progress_then_loads_from_cache(layout, tmp_path):
 
 
 async def test_too_small_terminal(policy, layout):
-    app = DemoApp(layout, policy=policy, autoplay=False)
+    app = DemoApp(layout, policy=policy, controller="teleop", autoplay=False)
     async with app.run_test(size=(90, 30)) as pilot:
         view = await ready(app, pilot)
         assert view.too_small
         assert "terminal too small: need at least" in str(view.query_one("#too-small").render())
+        # Keys do nothing unseen: no robot action, no card flip, until the terminal grows.
+        await pilot.press("f", "enter", "space")
+        assert app.engine.stats.human_actions == 0 and view.cards.flips == 0
+        await pilot.resize_terminal(*SIZE)
+        await pilot.pause()
+        assert not view.too_small
+        await pilot.press("enter")
+        assert view.cards.flips == 1
+        await pilot.press("f")
+        assert app.engine.stats.human_actions == 1
 
 
 @pytest.mark.parametrize(

@@ -190,6 +190,8 @@ class SupervisionView(Widget, can_focus=True):
             self.query_one("#too-small", Static).update(f"terminal too small: need at least {tw}x{th}, have {aw}x{ah}")
         changed = small != self.has_class("-too-small")
         self.set_class(small, "-too-small")
+        if changed:
+            self.refresh_bindings()
         if changed and w and h:  # not before the first layout (size 0 x 0)
             self.post_message(self.SizeChecked(small))
 
@@ -266,6 +268,9 @@ class SupervisionView(Widget, can_focus=True):
         self.post_message(self.AlarmRaised(int(beeps)))
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        # Nothing acts unseen while "terminal too small" replaces the panels.
+        if self.too_small:
+            return False
         # Space only where the controller hands control over on it (human-initiated).
         if action == "toggle":
             return bool(getattr(self.engine.controller, "uses_toggle", False))
