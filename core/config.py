@@ -8,6 +8,7 @@ then ``--set section.key=value`` overrides; results record the full set
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,17 @@ import yaml
 
 from .errors import InputError
 from .files import read_text
+
+# Upper bounds of the count settings: far beyond any sensible run, low enough
+# that a typo (an extra zero or three) is refused instead of exhausting memory
+# or overflowing the compiled kernel's 64-bit integers.
+MAX_STEPS = 1_000_000
+MAX_EPISODES = 1_000_000_000
+MAX_HISTORY = 1_000
+MAX_SAMPLES = 10_000
+MAX_ENVS = 1_000_000
+MAX_AUTONOMY_STARTS = 10_000
+MAX_ROLLOUTS = 25_000_000  # envs x autonomy_starts: their start states are drawn up front
 
 
 @dataclass(frozen=True)
@@ -103,31 +115,44 @@ class Settings:
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     """Evaluation protocol."""
 
-    def validate(self, source: str | Path | None = None) -> "Settings":
-        """Raise InputError on values outside their domain; return self."""
+    def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "Settings":
+        """Raise InputError on values outside their domain; return self.
+
+        lines maps "section.key" to the file line it came from (for messages).
+        """
+        t, h, g, ev = self.train, self.hucb, self.gaussian, self.evaluate
         checks = [
-            (self.train.start in ("random", "fixed"), "train.start must be 'random' or 'fixed'"),
-            (0.0 < self.train.alpha <= 1.0, "train.alpha must be in (0, 1]"),
-            (0.0 <= self.train.gamma <= 1.0, "train.gamma must be in [0, 1]"),
-            (0.0 <= self.train.epsilon <= 1.0, "train.epsilon must be in [0, 1]"),
-            (self.train.max_steps >= 1, "train.max_steps must be >= 1"),
-            (self.train.episodes >= 1, "train.episodes must be >= 1"),
-            (self.hucb.score in ("signed", "absolute"), "hucb.score must be 'signed' or 'absolute'"),
-            (self.hucb.history >= 1, "hucb.history must be >= 1"),
-            (1 <= self.hucb.group <= max(self.hucb.history, 1), "hucb.group must be in [1, hucb.history]"),
-            (self.hucb.samples >= 0, "hucb.samples must be >= 0"),
-            (0.0 <= self.hucb.percentile <= 100.0, "hucb.percentile must be in [0, 100]"),
-            (0.0 < self.handover.fraction < 1.0, "handover.fraction must be in (0, 1)"),
-            (self.evaluate.envs >= 1, "evaluate.envs must be >= 1"),
-            (self.evaluate.horizon >= 1, "evaluate.horizon must be >= 1"),
-            (self.evaluate.autonomy_starts >= 0, "evaluate.autonomy_starts must be >= 0"),
-            (self.evaluate.autonomy_max_steps >= 1, "evaluate.autonomy_max_steps must be >= 1"),
-            (all(0.0 < f < 1.0 for f in self.evaluate.sweep), "evaluate.sweep fractions must be in (0, 1)"),
-            (self.evaluate.chunk >= 0, "evaluate.chunk must be >= 0"),
+            ("train.start", t.start in ("random", "fixed"), "must be 'random' or 'fixed'"),
+            ("train.alpha", 0.0 < t.alpha <= 1.0, "must be in (0, 1]"),
+            ("train.gamma", 0.0 <= t.gamma <= 1.0, "must be in [0, 1]"),
+            ("train.epsilon", 0.0 <= t.epsilon <= 1.0, "must be in [0, 1]"),
+            ("train.max_steps", 1 <= t.max_steps <= MAX_STEPS, f"must be in [1, {MAX_STEPS:,}]"),
+            ("train.episodes", 1 <= t.episodes <= MAX_EPISODES, f"must be in [1, {MAX_EPISODES:,}]"),
+            ("hucb.score", h.score in ("signed", "absolute"), "must be 'signed' or 'absolute'"),
+            ("hucb.history", 1 <= h.history <= MAX_HISTORY, f"must be in [1, {MAX_HISTORY:,}]"),
+            ("hucb.group", 1 <= h.group <= max(h.history, 1), f"must be in [1, hucb.history = {h.history}]"),
+            ("hucb.samples", 0 <= h.samples <= MAX_SAMPLES, f"must be in [0, {MAX_SAMPLES:,}] (0 means hucb.history)"),
+            ("hucb.percentile", 0.0 <= h.percentile <= 100.0, "must be in [0, 100]"),
+            ("gaussian.z", math.isfinite(g.z) and g.z >= 0.0, "must be a finite number >= 0"),
+            ("handover.fraction", 0.0 < self.handover.fraction < 1.0, "must be in (0, 1)"),
+            ("evaluate.envs", 1 <= ev.envs <= MAX_ENVS, f"must be in [1, {MAX_ENVS:,}]"),
+            ("evaluate.seed", ev.seed >= 0, "must be >= 0"),
+            ("evaluate.horizon", ev.horizon >= 1, "must be >= 1"),
+            ("evaluate.autonomy_starts", 0 <= ev.autonomy_starts <= MAX_AUTONOMY_STARTS,
+             f"must be in [0, {MAX_AUTONOMY_STARTS:,}]"),
+            ("evaluate.autonomy_max_steps", 1 <= ev.autonomy_max_steps <= MAX_STEPS, f"must be in [1, {MAX_STEPS:,}]"),
+            ("evaluate.autonomy_starts", ev.envs * ev.autonomy_starts <= MAX_ROLLOUTS,
+             f"times evaluate.envs ({ev.envs:,}) must be at most {MAX_ROLLOUTS:,} supervised rollouts"),
+            ("evaluate.sweep", all(0.0 < f < 1.0 for f in ev.sweep), "fractions must be in (0, 1)"),
+            ("evaluate.chunk", ev.chunk >= 0, "must be >= 0"),
         ]
-        for ok, message in checks:
+        for key, ok, message in checks:
             if not ok:
-                raise InputError(source, message)
+                section, name = key.split(".")
+                value = getattr(getattr(self, section), name)
+                shown = list(value) if isinstance(value, tuple) else value
+                line = (lines or {}).get(key)
+                raise InputError(source, f"{key} {message}, got {shown!r}", line)
         return self
 
     @property
@@ -150,7 +175,7 @@ def _section_class(name: str):
     return {f.name: type(getattr(Settings(), f.name)) for f in fields(Settings)}[name]
 
 
-def _coerce(source, key: str, value: Any, default: Any) -> Any:
+def _coerce(source, key: str, value: Any, default: Any, line: int | None = None) -> Any:
     """Convert a YAML/CLI value to the type of the default, or raise InputError."""
     try:
         if isinstance(default, bool):
@@ -158,61 +183,102 @@ def _coerce(source, key: str, value: Any, default: Any) -> Any:
                 return value
             raise ValueError
         if isinstance(default, int):
+            if isinstance(value, str):  # YAML 1.1 reads 1e3 as text
+                value = float(value) if not value.strip().lstrip("+-").isdigit() else int(value)
             if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
                 raise ValueError
             return int(value)
         if isinstance(default, float):
-            if isinstance(value, bool):
+            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
                 raise ValueError
             return float(value)
         if isinstance(default, tuple):
             if not isinstance(value, (list, tuple)):
+                raise ValueError
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
                 raise ValueError
             return tuple(float(v) for v in value)
         if isinstance(default, str):
             if not isinstance(value, str):
                 raise ValueError
             return value
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         pass
     else:
         return value
-    raise InputError(source, f"{key}: expected {type(default).__name__}, got {value!r}")
+    expected = {bool: "true or false", int: "a whole number", float: "a number", str: "text",
+                tuple: "a list of numbers"}[type(default)]
+    raise InputError(source, f"{key}: expected {expected}, got {value!r}", line)
 
 
-def apply_mapping(settings: Settings, data: Any, source: str | Path | None) -> Settings:
-    """Apply a nested {section: {key: value}} mapping onto settings."""
+def apply_mapping(settings: Settings, data: Any, source: str | Path | None,
+                  lines: dict[str, int] | None = None) -> Settings:
+    """Apply a nested {section: {key: value}} mapping onto settings.
+
+    lines maps "section" and "section.key" to file lines (for messages).
+    """
+    lines = lines or {}
     if data is None:
         return settings
     if not isinstance(data, dict):
-        raise InputError(source, "an experiment config must be a mapping of sections")
+        raise InputError(source, "an experiment config must be a mapping of sections "
+                         f"({', '.join(SECTIONS)}), got {type(data).__name__}")
     for section, values in data.items():
+        line = lines.get(str(section))
         if section not in SECTIONS:
-            raise InputError(source, f"unknown section {section!r} (known: {', '.join(SECTIONS)})")
+            raise InputError(source, f"unknown section {section!r} (known: {', '.join(SECTIONS)})", line)
         if not isinstance(values, dict):
-            raise InputError(source, f"section {section!r} must be a mapping")
+            raise InputError(source, f"section {section!r} must be a mapping of settings, "
+                             f"got {'nothing' if values is None else repr(values)}", line)
         current = getattr(settings, section)
         known = {f.name for f in fields(current)}
         changes = {}
         for key, value in values.items():
+            kline = lines.get(f"{section}.{key}", line)
             if key not in known:
-                raise InputError(source, f"unknown setting {section}.{key} (known: {', '.join(sorted(known))})")
-            changes[key] = _coerce(source, f"{section}.{key}", value, getattr(current, key))
+                raise InputError(source, f"unknown setting {section}.{key} (known: {', '.join(sorted(known))})", kline)
+            changes[key] = _coerce(source, f"{section}.{key}", value, getattr(current, key), kline)
         settings = replace(settings, **{section: replace(current, **changes)})
     return settings
 
 
+def _config_lines(root: Any, path: Path) -> dict[str, int]:
+    """File line of each section and setting; a key given twice is an error."""
+    lines: dict[str, int] = {}
+    if not isinstance(root, yaml.MappingNode):
+        return lines
+    for knode, vnode in root.value:
+        if not isinstance(knode, yaml.ScalarNode):
+            continue
+        section = knode.value
+        if section in lines:
+            raise InputError(path, f"duplicate section {section!r} (first on line {lines[section]})",
+                             knode.start_mark.line + 1)
+        lines[section] = knode.start_mark.line + 1
+        if isinstance(vnode, yaml.MappingNode):
+            for k2, _v2 in vnode.value:
+                if not isinstance(k2, yaml.ScalarNode):
+                    continue
+                key = f"{section}.{k2.value}"
+                if key in lines:
+                    raise InputError(path, f"duplicate setting {key} (first on line {lines[key]})",
+                                     k2.start_mark.line + 1)
+                lines[key] = k2.start_mark.line + 1
+    return lines
+
+
 def load_config(path: str | Path, settings: Settings | None = None) -> Settings:
     """Read a YAML experiment file onto settings (defaults if None)."""
+    from .layout import _load_yaml  # one YAML reader, one set of messages
+
     settings = settings or Settings()
     path = Path(path)
-    text = read_text(path, "experiment config", 1 << 20)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        raise InputError(path, "not valid YAML", None if line is None else line + 1) from None
-    return apply_mapping(settings, data, path).validate(path)
+    text = read_text(path, "experiment config", 1 << 20).removeprefix("\ufeff")
+    if "\x00" in text:
+        raise InputError(path, "not a text file (binary data)", text.count("\n", 0, text.index("\x00")) + 1)
+    root, data = _load_yaml(text, str(path))
+    lines = _config_lines(root, path)
+    return apply_mapping(settings, data, path, lines).validate(path, lines)
 
 
 def apply_overrides(settings: Settings, overrides: list[str] | None) -> Settings:

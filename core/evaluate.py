@@ -111,9 +111,12 @@ def _midranks(x: np.ndarray) -> np.ndarray:
 
 def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
                       optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
-                      rng: np.random.Generator) -> dict[str, np.ndarray]:
+                      rng: np.random.Generator, starts: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Supervised rollouts (SPEC 5): the robot acts unless its state is flagged,
     where a simulated supervisor gives the optimal action.
+
+    starts (E, n_starts), when given, are the start states (see
+    draw_autonomy_starts); otherwise they are drawn from rng here.
 
     Returns per-environment robot actions, human actions and goals reached.
     """
@@ -124,10 +127,12 @@ def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, fl
     goals = np.zeros(E, dtype=np.int64)
     if n_starts == 0:
         return {"robot": robot, "human": human, "goals": goals}
-    starts = np.empty((E, n_starts), dtype=np.int64)
-    for e in range(E):
-        states = np.flatnonzero(evaluable[e])
-        starts[e] = states[rng.integers(0, len(states), size=n_starts)]
+    if starts is None:
+        starts = np.empty((E, n_starts), dtype=np.int64)
+        for e in range(E):
+            states = np.flatnonzero(evaluable[e])
+            starts[e] = states[rng.integers(0, len(states), size=n_starts)]
+    starts = np.asarray(starts, dtype=np.int64)
     rows = np.arange(E)[:, None]
     cur = starts
     alive = np.ones_like(cur, dtype=bool)
@@ -145,6 +150,28 @@ def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, fl
             break
         cur = nxt
     return {"robot": robot, "human": human, "goals": goals}
+
+
+def draw_autonomy_starts(world: World, envs: list[EnvSpec], n_starts: int,
+                         rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Start states of the supervised rollouts, per metric (E, n_starts), for the whole run.
+
+    Drawn up front in one fixed order (metric by metric, environment by
+    environment) so that the autonomy figures do not depend on how the
+    environments are batched (evaluate.chunk, or the automatic batch size of a
+    large layout).
+    """
+    dtype = np.int32 if world.n_states < 2**31 else np.int64
+    out: dict[str, np.ndarray] = {}
+    if n_starts == 0:
+        return out
+    states = [np.flatnonzero(world.evaluable_mask(e)) for e in envs]
+    for name in METRICS:
+        starts = np.empty((len(envs), n_starts), dtype=dtype)
+        for e, st in enumerate(states):
+            starts[e] = st[rng.integers(0, len(st), size=n_starts)]
+        out[name] = starts
+    return out
 
 
 def _nanmean(x) -> float | None:
@@ -176,6 +203,7 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
     train_seconds = 0.0
     total_eps = ev.envs * settings.train.episodes
     size = chunk_size(world, settings)
+    starts = draw_autonomy_starts(world, envs, ev.autonomy_starts, auto_rng)
     for lo in range(0, len(envs), size):
         batch = envs[lo:lo + size]
 
@@ -187,7 +215,8 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
         tables = train_batch(world, batch, settings, train_rng, progress=train_progress)
         train_seconds += time.perf_counter() - t0
         steps += tables.steps
-        chunk = evaluate_tables(world, batch, tables, settings, metric_rng, auto_rng)
+        chunk = evaluate_tables(world, batch, tables, settings, metric_rng, auto_rng,
+                                {name: st[lo:lo + size] for name, st in starts.items()})
         accuracy.append(chunk["accuracy"])
         for name, values in chunk["metrics"].items():
             for key, arr in values.items():
@@ -200,8 +229,13 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
 
 
 def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Settings,
-                    metric_rng: np.random.Generator, auto_rng: np.random.Generator) -> dict:
-    """Per-environment accuracy and, per metric, confusion counts, AUROC, sweep and autonomy."""
+                    metric_rng: np.random.Generator, auto_rng: np.random.Generator,
+                    starts: dict[str, np.ndarray] | None = None) -> dict:
+    """Per-environment accuracy and, per metric, confusion counts, AUROC, sweep and autonomy.
+
+    starts: per metric, the autonomy rollouts' start states of these
+    environments (draw_autonomy_starts); drawn from auto_rng when None.
+    """
     ev = settings.evaluate
     actions = greedy_actions(tables.q)
     evaluable = evaluable_masks(world, envs)
@@ -214,7 +248,8 @@ def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Setting
         flagged = flag_unconfident(sc, evaluable, settings.handover.fraction)
         c = confusion(accurate, flagged, evaluable)
         auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable,
-                                 ev.autonomy_starts, ev.autonomy_max_steps, auto_rng)
+                                 ev.autonomy_starts, ev.autonomy_max_steps, auto_rng,
+                                 None if starts is None else starts.get(name))
         entry = dict(c)
         entry["auroc"] = auroc(sc, accurate, evaluable)
         entry["robot_actions"] = auto["robot"]

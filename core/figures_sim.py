@@ -2,7 +2,24 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
+
+from .errors import InputError
+from .files import write_output
+
+FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+"""Figure formats by file suffix; a name without a suffix is written as PNG."""
+
+
+def figure_format(path: str | Path) -> str:
+    """The matplotlib format for the file's suffix, or InputError naming the file."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if not suffix:
+        return "png"
+    if suffix not in FORMATS:
+        raise InputError(path, f"unsupported figure format '.{suffix}' (use .png, .pdf or .svg)")
+    return suffix
 
 
 def plot_fig5(results: dict, path: str | Path) -> Path:
@@ -41,6 +58,9 @@ def plot_fig5(results: dict, path: str | Path) -> Path:
     ax.legend(fontsize=7, loc="upper center", ncol=4, frameon=False)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format=figure_format(path))
+    finally:
+        plt.close(fig)
+    return write_output(path, buf.getvalue(), "figure")

@@ -293,8 +293,12 @@ def layout_from_dict(data: Any, source: str | Path = "<memory>", key_nodes: dict
         or not name.strip().isprintable()
         or any(ch.isspace() for ch in name.strip())
     ):
+        shown = repr(name)
+        if name is not None and not isinstance(name, (str, list, dict)):
+            # YAML read 2024, 1.5, yes or 2020-01-01 as a number, a boolean or a date
+            shown = f"{name} (read as {type(name).__name__}; put it in quotes, e.g. name: \"{name}\")"
         raise InputError(
-            src, f"name must be a short identifier without spaces (at most {MAX_NAME} characters), got {name!r}",
+            src, f"name must be a short identifier without spaces (at most {MAX_NAME} characters), got {shown}",
             line_of("name"),
         )
     description = data.get("description")
@@ -327,6 +331,10 @@ def layout_from_dict(data: Any, source: str | Path = "<memory>", key_nodes: dict
             return node.start_mark.line + 2 + index
         return key_line
 
+    map_node = nodes.get("map", (None, None))[1]
+    if isinstance(map_node, yaml.ScalarNode) and map_node.style == ">" and "\n" not in raw_map.strip("\n"):
+        raise InputError(src, "map is a folded block ('map: >'), which joins the rows into one line; "
+                         "use 'map: |'", line_of("map"))
     grid, first = _parse_grid(raw_map, src, row_line)
 
     def grid_line(row: int | None) -> int | None:

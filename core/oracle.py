@@ -27,7 +27,10 @@ def evaluable_masks(world: World, envs: list[EnvSpec]) -> np.ndarray:
 def rollout_accuracy(world: World, envs: list[EnvSpec], actions: np.ndarray, horizon: int = 30) -> np.ndarray:
     """(E, S) True where the greedy rollout from the state reaches the goal within `horizon` actions.
 
-    A trap, a loop or `horizon` actions without the goal is inaccurate.
+    A trap, a loop or `horizon` actions without the goal is inaccurate. The
+    rollout is deterministic, so one that has not ended after S actions is in
+    a loop: the horizon is capped at S, which changes no answer and keeps a
+    huge `evaluate.horizon` from running forever.
     """
     goal, trap = terminal_cells(world, envs)
     E, S = actions.shape
@@ -36,7 +39,7 @@ def rollout_accuracy(world: World, envs: list[EnvSpec], actions: np.ndarray, hor
     start_cell = world.cell_of[None, :]
     alive = (start_cell != goal[:, None]) & (start_cell != trap[:, None])  # a terminal is no start
     reached = np.zeros((E, S), dtype=bool)
-    for _ in range(horizon):
+    for _ in range(min(horizon, S)):
         nxt = world.next_state[cur, actions[rows, cur]]
         cell = world.cell_of[nxt]
         hit_goal = cell == goal[:, None]

@@ -8,8 +8,10 @@ simulated supervisor.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import re
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,8 +22,9 @@ import numpy as np
 from . import __version__
 from .config import Settings, apply_mapping, settings_to_dict
 from .errors import InputError
+from .files import write_output
 from .evaluate import flag_unconfident
-from .layout import HEADINGS, Layout, parse_layout
+from .layout import HEADINGS, Layout, layout_from_dict
 from .metrics import METRICS, compute_scores, greedy_actions
 from .oracle import evaluable_masks, rollout_accuracy, shortest_paths
 from .train import train_batch
@@ -98,6 +101,8 @@ def _digest(layout: Layout, env: EnvSpec, arrays: dict[str, np.ndarray]) -> str:
 
 def env_for_seed(layout: Layout, seed: int) -> tuple[EnvSpec, np.random.Generator]:
     """The environment a (layout, seed) pair trains on, and the Generator for the rest."""
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise InputError("--seed", f"must be a whole number >= 0, got {seed!r}")
     env_rng, rest = np.random.default_rng(seed).spawn(2)
     return draw_envs(layout, 1, env_rng)[0], rest
 
@@ -142,21 +147,23 @@ def save_policy(policy: Policy, path: str | Path) -> Path:
     arrays = {name: getattr(policy, name) for name in _ARRAYS}
     arrays.update({f"score_{k}": v for k, v in policy.scores.items()})
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-    os.replace(tmp, path)
-    return path
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return write_output(path, buf.getvalue(), "policy file")
 
 
 def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
     """Read a policy file; refuse one from another layout or a newer schema."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a policy file")
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
+    except PermissionError:
+        raise InputError(path, "permission denied") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
         raise InputError(path, f"not a policy file ({type(exc).__name__})") from None
     try:
@@ -168,11 +175,11 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
         raise InputError(path, f"policy schema {schema!r} is newer than this version of handover reads ({POLICY_SCHEMA})")
     try:
         saved = meta["layout"]
-        text = "name: {}\nstart_heading: {}\nmap: |\n{}\n".format(
-            saved["name"], saved["start_heading"], "\n".join("  " + row for row in saved["map"].split("\n")))
-        policy_layout = parse_layout(text, f"{path} (embedded layout)")
-        if saved.get("description"):
-            policy_layout = _with_description(policy_layout, saved["description"])
+        # The saved mapping itself, not YAML text rebuilt from it: a name
+        # such as "#1" or "yes" would not survive a round trip through YAML.
+        policy_layout = layout_from_dict(
+            {k: saved[k] for k in ("name", "start_heading", "map", "description") if k in saved},
+            f"{path} (embedded layout)")
         if layout is not None and (layout.grid != policy_layout.grid or layout.start_heading != policy_layout.start_heading):
             raise InputError(path, f"trained on layout {saved['name']!r}, which differs from {layout.name!r} ({layout.source})")
         settings = apply_mapping(Settings(), meta["settings"], path)
@@ -190,12 +197,6 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
         raise InputError(path, f"policy file lacks confidence maps for {sorted(set(METRICS) - set(scores))}")
     return Policy(layout=layout or policy_layout, env=env, scores=scores, settings=settings,
                   seed=int(meta["seed"]), sha256=str(meta["sha256"]), **fields)
-
-
-def _with_description(layout: Layout, description: str) -> Layout:
-    from dataclasses import replace
-
-    return replace(layout, description=str(description))
 
 
 def cache_dir() -> Path:
@@ -218,7 +219,10 @@ def cached_policy(layout: Layout, seed: int, settings: Settings | None = None,
     """Train once per (layout, seed, settings), then load from the cache."""
     settings = settings or Settings()
     folder = Path(cache) if cache is not None else cache_dir()
-    path = folder / f"{layout.name}-{seed}-{cache_key(layout, seed, settings)}.npz"
+    # The name is only a readable prefix (the key is the hash): keep it to
+    # safe characters, so a name like "a/b" or "../x" stays inside the folder.
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", layout.name).lstrip(".")[:40] or "layout"
+    path = folder / f"{safe}-{seed}-{cache_key(layout, seed, settings)}.npz"
     if path.exists():
         try:
             return load_policy(path, layout)
@@ -228,6 +232,6 @@ def cached_policy(layout: Layout, seed: int, settings: Settings | None = None,
     try:
         folder.mkdir(parents=True, exist_ok=True)
         save_policy(policy, path)
-    except OSError:
+    except (OSError, InputError):
         pass  # a read-only cache only costs the next start its training time
     return policy

@@ -26,6 +26,7 @@ from typing import Callable
 import numpy as np
 
 from .config import Settings
+from .errors import InputError
 from .world import EnvSpec, World
 
 Progress = Callable[[int, int], None]
@@ -86,6 +87,25 @@ def table_bytes(world: World, settings: Settings, n_envs: int) -> int:
     """Memory the training tables of n_envs environments need."""
     per_pair = 8 * (settings.hucb.history + 5)
     return n_envs * world.n_states * (3 * per_pair + 16)
+
+
+MAX_TABLE_BYTES = 4 << 30
+"""Training tables one batch may hold; beyond it a run is refused up front instead
+of failing half-way with a MemoryError (a huge maze with a long HUCB history)."""
+
+
+def check_table_memory(world: World, settings: Settings, n_envs: int = 1) -> None:
+    """Raise InputError naming the layout when n_envs environments' tables would not fit."""
+    need = table_bytes(world, settings, n_envs)
+    if need > MAX_TABLE_BYTES:
+        per = "one environment" if n_envs == 1 else f"{n_envs} environments at once"
+        hint = "lower hucb.history or use a smaller layout" if n_envs == 1 else "lower evaluate.chunk"
+        raise InputError(
+            world.layout.source,
+            f"the training tables of {per} would need {need / (1 << 30):.1f} GiB "
+            f"({world.n_states:,} states, hucb.history={settings.hucb.history}); at most "
+            f"{MAX_TABLE_BYTES >> 30} GiB: {hint}",
+        )
 
 
 def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
@@ -211,6 +231,8 @@ def train_batch(
     cfg = settings.train
     kernel = kernel or compiled_kernel()
     E, S = len(envs), world.n_states
+    check_table_memory(world, settings, 1)
+    check_table_memory(world, settings, E)
     tables = TrainedTables.zeros(E, S, settings.hucb.history)
     last_ep = np.full((E, S), -1, dtype=np.int64)
     goal, trap, starts, fixed = _env_inputs(world, envs, settings)

@@ -40,17 +40,38 @@ def settings_from_args(args, **direct) -> "Settings":
 
 
 def layout_from_args(args) -> "Layout":
+    """--layout as a file or a shipped name (default: the paper's maze); a miss lists the shipped names."""
     from core.layout import load_layout
-    from core.resources import resolve_layout
+    from core.resources import default_layout_path
 
-    return load_layout(resolve_layout(getattr(args, "layout", None)))
+    name = getattr(args, "layout", None)
+    if name is None:
+        return load_layout(default_layout_path())
+    from .layouts import _load
+
+    return _load(name)
 
 
 @contextmanager
 def progress_bar(description: str, enabled: bool = True):
-    """Yield update(done, total) drawing a Rich progress bar on stderr."""
-    if not enabled:
-        yield lambda done, total, desc=None: None
+    """Yield update(done, total) drawing a Rich progress bar on stderr.
+
+    Off when stderr is not a terminal: a log or a pipe gets no bar, and no
+    stray blank line where the transient bar was.
+    """
+    import sys
+
+    def check_interrupt() -> None:
+        # A Ctrl+C whose KeyboardInterrupt Python swallowed still stops the run here.
+        cli = sys.modules.get("tui.cli")
+        if cli is not None and cli.interrupted():
+            raise KeyboardInterrupt
+
+    if not enabled or not (getattr(sys.stderr, "isatty", None) and sys.stderr.isatty()):
+        def quiet(done: int, total: int, desc: str | None = None) -> None:
+            check_interrupt()
+
+        yield quiet
         return
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -62,6 +83,7 @@ def progress_bar(description: str, enabled: bool = True):
         state = {"desc": description}
 
         def update(done: int, total: int, desc: str | None = None) -> None:
+            check_interrupt()
             if desc and desc != state["desc"]:
                 state["desc"] = desc
                 bar.update(task, description=desc)

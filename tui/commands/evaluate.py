@@ -30,13 +30,20 @@ def run(args) -> int:
 
     from core.errors import InputError
     from core.evaluate import run_evaluation
+    from core.files import check_writable
+    from core.figures_sim import figure_format
 
     settings = settings_from_args(args, **{"evaluate.envs": args.envs, "train.episodes": args.episodes,
                                            "evaluate.seed": args.seed})
     layout = layout_from_args(args)
-    for target in (args.out, args.plot):
-        if target and not Path(target).resolve().parent.is_dir():
-            raise InputError(target, "folder does not exist")
+    # Every output is checked before the run, not after minutes of training.
+    if args.out is not None:
+        check_writable(args.out, "results JSON", "--out")
+    if args.plot is not None:
+        check_writable(args.plot, "figure", "--plot")
+        figure_format(args.plot)
+    if args.out is not None and args.plot is not None and Path(args.out).resolve() == Path(args.plot).resolve():
+        raise InputError(args.plot, "--out and --plot name the same file")
     with progress_bar("training", not args.quiet) as update:
         def progress(stage, done, total):
             update(done, total, "training" if stage == "train" else "evaluating")
@@ -45,10 +52,10 @@ def run(args) -> int:
     print_results(results)
     if args.sweep:
         print_sweep(results)
-    if args.out:
+    if args.out is not None:
         _write_json(Path(args.out), results)
         print(f"results written to {args.out}")
-    if args.plot:
+    if args.plot is not None:
         from core.figures_sim import plot_fig5
 
         plot_fig5(results, args.plot)
@@ -58,11 +65,10 @@ def run(args) -> int:
 
 def _write_json(path, results) -> None:
     import json
-    import os
 
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(results, indent=2) + "\n")
-    os.replace(tmp, path)
+    from core.files import write_output
+
+    write_output(path, (json.dumps(results, indent=2) + "\n").encode(), "results JSON")
 
 
 def _pct(x) -> str:
@@ -125,6 +131,9 @@ def print_sweep(results: dict) -> None:
     for name in names:
         table.add_column(SHORT.get(name, name), justify="right", no_wrap=True)
     fractions = [row["fraction"] for row in results["metrics"][names[0]]["sweep"]]
+    if not fractions:
+        print("no threshold sweep: evaluate.sweep is empty")
+        return
     for i, f in enumerate(fractions):
         cells = []
         for name in names:

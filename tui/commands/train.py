@@ -23,17 +23,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
     from core.errors import InputError
+    from core.files import check_writable
     from core.layout import HEADINGS
     from core.policyfile import save_policy, train_policy
 
+    if args.seed < 0:
+        raise InputError("--seed", f"must be >= 0, got {args.seed}")
     settings = settings_from_args(args, **{"train.episodes": args.episodes})
     layout = layout_from_args(args)
-    out = Path(args.out)
-    if not out.resolve().parent.is_dir():
-        raise InputError(out, "folder does not exist")
+    out = check_writable(args.out, "policy file", "--out")
     with progress_bar("training", not args.quiet) as update:
         policy = train_policy(layout, args.seed, settings, progress=update)
     save_policy(policy, out)
