@@ -510,16 +510,18 @@ def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, cloc
     }
 
 
-def study_policy(cfg, progress=None, cache=None):
-    """The trained policy of a study config (cached per layout, seed and episodes)."""
+def study_policy(cfg, progress=None, cache=None, source=None):
+    """The trained policy of a study config (cached per layout, seed and episodes).
+
+    source: the config file, named in the error if its layout is not found.
+    """
     from dataclasses import replace
 
     from .config import Settings
-    from .layout import load_layout
     from .policyfile import cached_policy
-    from .resources import resolve_layout
+    from .resources import load_named_layout
 
-    layout = load_layout(resolve_layout(cfg.layout))
+    layout = load_named_layout(cfg.layout, source=source)
     base = Settings()
     settings = replace(base, train=replace(base.train, episodes=cfg.episodes))
     return cached_policy(layout, cfg.seed, settings, progress=progress, cache=cache)

@@ -36,7 +36,7 @@ def resolve_layout(name_or_path: str | Path | None) -> Path:
     if name_or_path is None:
         return default_layout_path()
     p = Path(name_or_path)
-    if p.exists() or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+    if (p.exists() and not p.is_dir()) or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
         return p
     shipped = sorted(layouts_dir().glob("*.yaml"))
     for cand in shipped:
@@ -51,3 +51,28 @@ def resolve_layout(name_or_path: str | Path | None) -> Path:
             if line.startswith("name:") and line.split(":", 1)[1].split("#")[0].strip() == str(name_or_path):
                 return cand
     return p
+
+
+def _not_found_hint(name_or_path: str | Path) -> str:
+    p = Path(name_or_path)
+    if p.suffix or len(p.parts) > 1:
+        return "no such file"
+    names = ", ".join(q.stem for q in sorted(layouts_dir().glob("*.yaml")))
+    return f"no such file or shipped layout (shipped: {names})"
+
+
+def load_named_layout(name_or_path: str | Path | None, source: str | Path | None = None):
+    """Load a layout given as a path or a shipped name (default: the paper's maze).
+
+    A miss is one InputError listing the shipped names; with `source` (the
+    config file that named the layout) the error names that file.
+    """
+    from .errors import InputError
+    from .layout import load_layout
+
+    path = resolve_layout(name_or_path)
+    if not path.exists() and not path.is_symlink():
+        if source is None:
+            raise InputError(name_or_path, _not_found_hint(name_or_path))
+        raise InputError(source, f"layout {str(name_or_path)!r}: {_not_found_hint(name_or_path)}")
+    return load_layout(path)

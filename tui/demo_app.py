@@ -23,6 +23,7 @@ from textual.widgets import Footer, Header, Label, ProgressBar
 from core.cards import CardGame
 from core.config import Settings
 from core.controllers import make_controller
+from core.errors import InputError
 from core.metrics import METRICS
 from core.round import RoundConfig, RoundEngine
 
@@ -114,8 +115,17 @@ class DemoApp(App):
         def progress(done: int, total: int) -> None:
             self.call_from_thread(self._progress, done, total)
 
-        policy = cached_policy(self.maze, self.seed, self.settings, progress=progress, cache=self.cache_dir)
+        try:
+            policy = cached_policy(self.maze, self.seed, self.settings, progress=progress, cache=self.cache_dir)
+        except InputError as exc:
+            # A setting the command line could not check up front (e.g. tables too big): one line, exit 2.
+            self.call_from_thread(self._fail, str(exc))
+            return
         self.call_from_thread(self._policy_ready, policy)
+
+    def _fail(self, error: str) -> None:
+        self.exit_message = f"handover: error: {error}"
+        self.exit(2, return_code=2)
 
     def _progress(self, done: int, total: int) -> None:
         for bar in self.query("#progress").results(ProgressBar):

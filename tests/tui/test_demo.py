@@ -180,6 +180,9 @@ async def test_too_small_terminal(policy, layout):
         (["demo", "--metric", "nope"], "--metric: unknown metric"),
         (["demo", "--controller", "nope"], "--controller: unknown controller"),
         (["demo", "--rate", "0"], "--rate"),
+        (["demo", "--seed", "-1"], "--seed: must be >= 0"),
+        (["demo", "--episodes", "99999999999"], "train.episodes must be in"),
+        (["demo", "--layout", "nope"], "no such file or shipped layout (shipped: default"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(argv, where, capsys):
@@ -207,3 +210,21 @@ async def test_space_is_offered_only_where_it_hands_over(policy, layout, control
         await pilot.press("space")
         assert (app.engine.in_control != before) is offered
         assert view.engine is app.engine
+
+
+async def test_a_training_error_inside_the_app_is_one_line_exit_2(layout, monkeypatch):
+    import core.policyfile
+    from core.errors import InputError
+
+    def refuse(*args, **kwargs):
+        raise InputError("maze.yaml", "the training tables of one environment would need 9.0 GiB")
+
+    monkeypatch.setattr(core.policyfile, "cached_policy", refuse)
+    app = DemoApp(layout, autoplay=False)
+    async with app.run_test(size=SIZE) as pilot:
+        for _ in range(100):
+            await pilot.pause(0.02)
+            if app.return_code is not None:
+                break
+    assert app.return_code == 2
+    assert app.exit_message == "handover: error: maze.yaml: the training tables of one environment would need 9.0 GiB"

@@ -65,6 +65,7 @@ def test_only_the_json_record_left_still_blocks(tmp_path, capsys):
         (["--participant", "P09", "--config", "nope.yaml"], "nope.yaml: no such file"),
         (["--participant", "P09", "--set", "round_s=-1"], "round_s"),
         (["--participant", "Pxx"], "no number to counterbalance by"),
+        (["--participant", "P09", "--set", "layout=nope"], "layout 'nope': no such file or shipped layout (shipped: default"),
     ],
 )
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys, argv, message):
@@ -131,3 +132,20 @@ async def test_app_trains_in_a_worker_creates_the_log_and_quits_resumably(tmp_pa
         await pilot.press("ctrl+q")
         await pilot.pause()
     assert app.session.pending == ("round", 0)
+
+
+def test_a_missing_layout_names_the_study_config(tmp_path, capsys):
+    cfg = tmp_path / "mine.yaml"
+    cfg.write_text("round_s: 10\nlayout: mazes/gone.yaml\n")
+    assert main(["study", "--participant", "P09", "--config", str(cfg), "--sessions-dir", str(tmp_path / "s")]) == 2
+    line = one_error_line(capsys)
+    assert f"{cfg}: layout " in line and "gone.yaml" in line and "no such file" in line
+    assert not (tmp_path / "s").exists() or not list((tmp_path / "s").iterdir())
+
+
+def test_a_folder_named_like_a_shipped_layout_does_not_shadow_it(tmp_path, monkeypatch):
+    from core.resources import layouts_dir, resolve_layout
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "default").mkdir()
+    assert resolve_layout("default") == layouts_dir() / "default.yaml"

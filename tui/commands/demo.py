@@ -34,9 +34,8 @@ def run(args) -> int:
 
     from core.config import Settings, apply_overrides, load_config
     from core.errors import InputError
-    from core.layout import load_layout
     from core.metrics import METRICS
-    from core.resources import resolve_layout
+    from core.resources import load_named_layout
 
     if args.controller not in CONTROLLER_CHOICES:
         from core.controllers import CONTROLLERS
@@ -49,6 +48,8 @@ def run(args) -> int:
         raise InputError("--rate", f"must be in (0, 50] actions per second, got {args.rate:g}")
     if not 0 < args.fraction < 1:
         raise InputError("--fraction", f"must be in (0, 1), got {args.fraction:g}")
+    if args.seed < 0:
+        raise InputError("--seed", f"must be >= 0, got {args.seed}")
     if args.episodes is not None and args.episodes < 1:
         raise InputError("--episodes", f"must be >= 1, got {args.episodes}")
 
@@ -57,9 +58,9 @@ def run(args) -> int:
     if args.episodes is not None:
         from tui.demo_app import settings_with_episodes
 
-        settings = settings_with_episodes(settings, args.episodes)
+        settings = settings_with_episodes(settings, args.episodes).validate("--episodes")
 
-    layout = load_layout(resolve_layout(args.layout)) if (args.layout or not args.policy) else None
+    layout = load_named_layout(args.layout) if (args.layout or not args.policy) else None
     policy = None
     if args.policy:
         from core.policyfile import load_policy
@@ -83,4 +84,9 @@ def run(args) -> int:
         mono=args.no_color,
     )
     app.run()
+    message = getattr(app, "exit_message", None)
+    if message:
+        import sys
+
+        print(message, file=sys.stderr)
     return int(app.return_code or 0)

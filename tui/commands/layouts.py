@@ -78,25 +78,12 @@ def _resolve(name_or_path: str):
     return path
 
 
-def _not_found_hint(name_or_path: str) -> str:
-    from pathlib import Path
-
-    from core.resources import layouts_dir
-
-    if Path(name_or_path).suffix or len(Path(name_or_path).parts) > 1:
-        return "no such file"
-    names = ", ".join(p.stem for p in sorted(layouts_dir().glob("*.yaml")))
-    return f"no such file or shipped layout (shipped: {names})"
-
-
 def _load(name_or_path: str):
-    from core.errors import InputError
     from core.layout import load_layout
+    from core.resources import load_named_layout
 
     path = _resolve(name_or_path)
-    if not path.exists() and not path.is_symlink():
-        raise InputError(name_or_path, _not_found_hint(name_or_path))
-    return load_layout(path)
+    return load_layout(path) if path.exists() else load_named_layout(name_or_path)
 
 
 def _summary(layout) -> str:

@@ -44,7 +44,7 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     with progress_bar("training the policy", sys.stderr.isatty()) as trained:
-        policy = study_policy(cfg, progress=trained)
+        policy = study_policy(cfg, progress=trained, source=args.config)
     t1 = time.perf_counter()
     with progress_bar("simulating participants", sys.stderr.isatty()) as done:
         results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,

@@ -49,7 +49,7 @@ def build_app(args, **app_options):
     from core.errors import InputError
     from core.layout import load_layout
     from core.policyfile import cached_policy
-    from core.resources import resolve_layout, studies_dir
+    from core.resources import load_named_layout, resolve_layout, studies_dir
     from core.session import SessionLog, session_paths
     from core.study import (apply_study_overrides, check_participant, condition_order, load_study_config,
                             study_config_from_dict)
@@ -95,7 +95,7 @@ def build_app(args, **app_options):
                                                f"only in case; continue it with --resume {existing.stem} or pick another id")
         config_path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
         config = apply_study_overrides(load_study_config(config_path), args.overrides)
-        layout = load_layout(resolve_layout(config.layout))
+        layout = load_named_layout(config.layout, source=config_path)
         if args.order:
             order, order_source = parse_order(args.order), "given with --order"
         else:
