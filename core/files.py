@@ -18,8 +18,9 @@ def _a(kind: str) -> str:
 def read_bounded(path: str | Path, kind: str, max_bytes: int) -> bytes:
     """The file's bytes, or InputError naming it.
 
-    The read is bounded, so a FIFO or /dev/zero given by mistake neither
-    hangs nor fills memory.
+    The read is bounded, so /dev/zero given by mistake does not fill memory.
+    A FIFO is read like a file (so `--config <(...)` works); one that nobody
+    writes to waits for a writer, and Ctrl+C ends the wait.
     """
     path = Path(path)
     try:
