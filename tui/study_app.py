@@ -33,6 +33,7 @@ from core.session import SessionLog
 from .screens.end import EndScreen
 from .screens.final_survey import FinalSurveyScreen
 from .screens.onboarding import OnboardingScreen, PracticeScreen
+from .screens.ready import ReadyScreen
 from .screens.round import RoundResult, RoundScreen
 from .screens.start import StartScreen
 from .screens.sus import SusScreen
@@ -305,6 +306,13 @@ class StudyApp(App[int]):
             self._finish()
 
     def _play_round(self, index: int) -> None:
+        # The clock starts only when the participant says so, not while they read.
+        self.stage = "ready"
+        condition = self.condition_order[index]
+        screen = ReadyScreen(index, len(self.condition_order), condition, self.config.round_s)
+        self.push_screen(screen, lambda go: self._start_round(index) if go else None)
+
+    def _start_round(self, index: int) -> None:
         self.stage = "round"
         condition = self.condition_order[index]
         engine = self._engine(condition, index, practice=False, on_event=self.session.event)

@@ -156,6 +156,7 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
     from textual.widgets import Static
 
     from core.study import StudyConfig
+    from tui.screens.ready import ReadyScreen
     from tui.screens.round import RoundScreen
     from tui.screens.start import StartScreen
     from tui.study_app import StudyApp
@@ -187,6 +188,8 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
             await pilot.pause()
             if type(app.screen) is RoundScreen:
                 break
+            if type(app.screen) is ReadyScreen:
+                await pilot.press("enter")
         screen = app.screen
         assert type(screen) is RoundScreen
         clock.t += 2.0

@@ -15,6 +15,7 @@ from core.study import StudyConfig, condition_order
 from tui.screens.end import EndScreen
 from tui.screens.final_survey import FinalSurveyScreen
 from tui.screens.onboarding import OnboardingScreen, PracticeScreen
+from tui.screens.ready import ReadyScreen
 from tui.screens.round import RoundScreen
 from tui.screens.start import StartScreen
 from tui.screens.sus import SusScreen
@@ -71,10 +72,13 @@ def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, 
 
 
 async def wait_for(pilot, screen_type):
+    """Wait for a screen; on the way to a round, press Enter on its "get ready" screen."""
     for _ in range(50):
         await pilot.pause()
         if isinstance(pilot.app.screen, screen_type):
             return pilot.app.screen
+        if isinstance(pilot.app.screen, ReadyScreen) and screen_type is RoundScreen:
+            await pilot.press("enter")
     raise AssertionError(f"expected {screen_type.__name__}, on {type(pilot.app.screen).__name__}")
 
 
@@ -251,3 +255,25 @@ async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout,
     assert data["rounds"][1]["human_actions"] == 1
     # The replayed round holds only its own events, not the aborted attempt's.
     assert sum(e["type"] == "round_start" for e in data["rounds"][1]["events"]) == 1
+
+
+async def test_a_round_waits_on_its_get_ready_screen_until_enter(policy, layout, tmp_path):
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, "P03", clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await wait_for(pilot, StartScreen)
+        await pilot.press("enter")
+        await wait_for(pilot, OnboardingScreen)
+        for _ in range(len(onboarding_pages())):
+            await pilot.press("enter")
+        await wait_for(pilot, PracticeScreen)
+        await pilot.press("n")
+        ready = await wait_for(pilot, ReadyScreen)
+        assert (ready.index, ready.condition) == (0, "robot")  # P03 is odd: robot-initiated first
+        clock.t += 30.0  # reading the screen takes no round time
+        await pilot.pause()
+        assert app.stage == "ready" and app.session.round_in_progress is None
+        await pilot.press("enter")
+        screen = await wait_for(pilot, RoundScreen)
+        assert app.session.round_in_progress is not None
+        assert screen.now() == 0.0 and screen.engine.stats.robot_actions == 0

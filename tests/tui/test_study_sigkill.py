@@ -75,7 +75,10 @@ def test_sigkill_mid_round_keeps_the_journal(tmp_path):
             os.write(master, b"\r")
         _wait_for(lambda: any(e.get("kind") == "practice_start" for e in _events(journal)), 20, "the practice")
         time.sleep(0.5)
-        os.write(master, b"n")  # end the practice, start round 1
+        os.write(master, b"n")  # end the practice
+        _wait_for(lambda: any(e.get("kind") == "practice_end" for e in _events(journal)), 20, "the practice's end")
+        time.sleep(0.5)
+        os.write(master, b"\r")  # "get ready" screen: start round 1
         _wait_for(lambda: any(e.get("kind") == "round_start" for e in _events(journal)), 20, "round 1")
         time.sleep(3.0)  # let the robot act for a while
         os.killpg(proc.pid, signal.SIGKILL)

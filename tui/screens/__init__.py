@@ -1,1 +1,1 @@
-"""Screens of the study flow, one a file (start, onboarding, round, surveys, end)."""
+"""Screens of the study flow, one a file (start, onboarding, ready, round, surveys, end)."""
