@@ -253,11 +253,11 @@ def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> Stud
     return cfg
 
 
-def check_participant(participant: str) -> str:
-    """A participant id safe as a file name (letters, digits, _ and -, at most 32)."""
+def check_participant(participant: str, flag: str = "--participant") -> str:
+    """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
     if not isinstance(participant, str) or not PARTICIPANT_RE.match(participant):
         raise InputError(
-            "--participant",
+            flag,
             f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",
         )
     return participant

@@ -168,3 +168,17 @@ async def test_final_survey_requires_the_choices():
         assert screen.error == "Still to answer: more intelligent, age range, video games."
         assert app.focused is screen.query_one("#more_intelligent")
         assert screen.answers()["more_effort"] == "robot"
+
+
+async def test_final_survey_message_follows_the_answers():
+    app = Host(FinalSurveyScreen(["robot", "human"]))
+    async with app.run_test(size=(90, 30)) as pilot:
+        await pilot.pause()
+        screen = app.screen
+        await pilot.press("enter", "ctrl+s")
+        await pilot.pause()
+        assert screen.error == "Still to answer: more intelligent, age range, video games."
+        await pilot.press("enter")  # focus is on "more intelligent": answer it
+        await pilot.pause()
+        assert screen.error == "Still to answer: age range, video games."
+        assert str(screen.query_one("#final-message").render()) == screen.error

@@ -61,6 +61,7 @@ def test_only_the_json_record_left_still_blocks(tmp_path, capsys):
         (["--resume", "P09"], "no session P09 to resume"),
         (["--participant", "P09", "--order", "robot"], "expected robot,human or human,robot"),
         (["--participant", "P 9"], "participant id must be"),
+        (["--resume", "../x"], "--resume: participant id must be"),
         ([], "give the participant id"),
         (["--participant", "P09", "--config", "nope.yaml"], "nope.yaml: no such file"),
         (["--participant", "P09", "--set", "round_s=-1"], "round_s"),

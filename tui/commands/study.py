@@ -59,7 +59,7 @@ def build_app(args, **app_options):
     sessions = Path(args.sessions_dir)
     log = None
     if args.resume:
-        participant = check_participant(args.resume)
+        participant = check_participant(args.resume, "--resume")
         if args.participant and args.participant != participant:
             raise InputError("--resume", f"resumes {participant}, but --participant says {args.participant}")
         for flag, given in (("--config", args.config), ("--order", args.order), ("--set", args.overrides),

@@ -26,6 +26,15 @@ REMINDER = {
 ORDINALS = ("First", "Second")
 
 
+MISSING_TITLES = {
+    "more_effort": "mental effort",
+    "more_intelligent": "more intelligent",
+    "age_range": "age range",
+    "gaming": "video games",
+}
+"""How the "still to answer" message names each choice question."""
+
+
 class FinalSurveyScreen(Screen[dict]):
     """Dismisses with {"more_effort", "more_intelligent", "age_range", "gaming", "free_text"}."""
 
@@ -96,6 +105,11 @@ class FinalSurveyScreen(Screen[dict]):
     @on(RadioSet.Changed)
     def _changed(self, event: RadioSet.Changed) -> None:
         event.radio_set.remove_class("-invalid")
+        if self.error:
+            # Keep the message true as questions get answered: name only what is still open.
+            titles = [t for name, t in MISSING_TITLES.items() if self.answers()[name] is None]
+            self.error = "Still to answer: " + ", ".join(titles) + "." if titles else ""
+            self.query_one("#final-message", Static).update(self.error)
 
     @on(Button.Pressed, "#final-submit")
     def _pressed(self) -> None:
@@ -105,12 +119,7 @@ class FinalSurveyScreen(Screen[dict]):
         answers = self.answers()
         missing = [name for name, value in answers.items() if value is None]
         if missing:
-            titles = {
-                "more_effort": "mental effort",
-                "more_intelligent": "more intelligent",
-                "age_range": "age range",
-                "gaming": "video games",
-            }
+            titles = MISSING_TITLES
             for name in missing:
                 self.query_one(f"#{name}", RadioSet).add_class("-invalid")
             self.error = "Still to answer: " + ", ".join(titles[n] for n in missing) + "."
