@@ -16,6 +16,8 @@ from core.round import RoundConfig, RoundEngine
 from tui.widgets import GridView, SupervisionView
 from tui.widgets.supervision import WIDGETS_TCSS
 
+from study_helpers import FakeClock, to_practice, wait_for
+
 TINY = Settings(train=TrainConfig(episodes=60))
 
 
@@ -156,18 +158,10 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
     from textual.widgets import Static
 
     from core.study import StudyConfig
-    from tui.screens.ready import ReadyScreen
     from tui.screens.round import RoundScreen
-    from tui.screens.start import StartScreen
     from tui.study_app import StudyApp
 
-    class Clock:
-        t = 1000.0
-
-        def __call__(self):
-            return self.t
-
-    clock = Clock()
+    clock = FakeClock()
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
     layout = load_layout(default_layout_path())
     policy = train_policy(layout, 0, Settings(train=TrainConfig(episodes=60)))
@@ -175,22 +169,9 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
                    condition_order=["human", "robot"], sessions_dir=tmp_path, policy=policy,
                    clock=clock, autotick=False, log_options={"durable": False})
     async with app.run_test(size=(160, 50)) as pilot:
-        for _ in range(50):
-            await pilot.pause()
-            if isinstance(app.screen, StartScreen) and app.screen.ready:
-                break
-        await pilot.press("enter")
-        for _ in range(6):
-            await pilot.press("enter")
-        await pilot.pause()
+        await to_practice(pilot)
         await pilot.press("n")  # end the practice
-        for _ in range(50):
-            await pilot.pause()
-            if type(app.screen) is RoundScreen:
-                break
-            if type(app.screen) is ReadyScreen:
-                await pilot.press("enter")
-        screen = app.screen
+        screen = await wait_for(pilot, RoundScreen)
         assert type(screen) is RoundScreen
         clock.t += 2.0
         screen.tick()
@@ -219,8 +200,6 @@ async def test_round_banner_wraps_instead_of_cutting_the_keys_off(tmp_path, monk
     from textual.widgets import Static
 
     from core.study import StudyConfig
-    from tui.screens.onboarding import PracticeScreen
-    from tui.screens.start import StartScreen
     from tui.study_app import StudyApp
 
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
@@ -230,18 +209,7 @@ async def test_round_banner_wraps_instead_of_cutting_the_keys_off(tmp_path, monk
                    condition_order=["human", "robot"], sessions_dir=tmp_path, policy=policy, show_heatmap=False,
                    clock=lambda: 1000.0, autotick=False, log_options={"durable": False})
     async with app.run_test(size=(80, 24)) as pilot:
-        for _ in range(50):
-            await pilot.pause()
-            if isinstance(app.screen, StartScreen) and app.screen.ready:
-                break
-        await pilot.press("enter")
-        for _ in range(6):
-            await pilot.press("enter")
-        for _ in range(50):
-            await pilot.pause()
-            if isinstance(app.screen, PracticeScreen):
-                break
-        screen = app.screen
+        screen = await to_practice(pilot)
         banner = screen.query_one("#round-banner", Static)
         assert banner.size.height >= 2
         assert not screen.view.too_small

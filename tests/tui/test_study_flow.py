@@ -22,18 +22,10 @@ from tui.screens.sus import SusScreen
 from tui.screens.tlx import TlxScreen
 from tui.study_app import StudyApp
 
+from study_helpers import FakeClock, to_practice, wait_for
+
 SIZE = (160, 50)
 ROUND_S = 2.0
-
-
-class FakeClock:
-    """The app's clock: the test sets `t`; key presses are stamped with it."""
-
-    def __init__(self) -> None:
-        self.t = 1000.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 @pytest.fixture(scope="module")
@@ -69,17 +61,6 @@ def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, 
     )
     app.animation_level = "none"  # no waiting on scroll animations between key presses
     return app
-
-
-async def wait_for(pilot, screen_type):
-    """Wait for a screen; on the way to a round, press Enter on its "get ready" screen."""
-    for _ in range(50):
-        await pilot.pause()
-        if isinstance(pilot.app.screen, screen_type):
-            return pilot.app.screen
-        if isinstance(pilot.app.screen, ReadyScreen) and screen_type is RoundScreen:
-            await pilot.press("enter")
-    raise AssertionError(f"expected {screen_type.__name__}, on {type(pilot.app.screen).__name__}")
 
 
 async def play_round(pilot, clock, human_keys=()):
@@ -130,11 +111,7 @@ async def test_whole_session_writes_a_valid_counterbalanced_log(policy, layout, 
         await wait_for(pilot, StartScreen)
         assert app.screen.ready  # policy given: the log exists already
         assert (tmp_path / "P02.jsonl").exists()
-        await pilot.press("enter")
-        await wait_for(pilot, OnboardingScreen)
-        for _ in range(len(onboarding_pages())):
-            await pilot.press("enter")
-        practice = await wait_for(pilot, PracticeScreen)
+        practice = await to_practice(pilot)
         assert practice.condition == "human"  # the paper config's practice controller
         await pilot.press("space", "up")  # take control and drive one step
         assert practice.engine.stats.human_actions == 1
@@ -261,12 +238,7 @@ async def test_a_round_waits_on_its_get_ready_screen_until_enter(policy, layout,
     clock = FakeClock()
     app = make_app(policy, layout, tmp_path, "P03", clock)
     async with app.run_test(size=SIZE) as pilot:
-        await wait_for(pilot, StartScreen)
-        await pilot.press("enter")
-        await wait_for(pilot, OnboardingScreen)
-        for _ in range(len(onboarding_pages())):
-            await pilot.press("enter")
-        await wait_for(pilot, PracticeScreen)
+        await to_practice(pilot)
         await pilot.press("n")
         ready = await wait_for(pilot, ReadyScreen)
         assert (ready.index, ready.condition) == (0, "robot")  # P03 is odd: robot-initiated first
