@@ -514,15 +514,8 @@ def write_report(report: dict[str, Any], path: str | Path, inputs: list[str | Pa
     Never replaces a session log: ``check_output_path`` first. File-system
     failures are an InputError naming the path.
     """
+    from .files import write_output
+
     path = Path(path)
     check_output_path(path, inputs)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise InputError(path, f"cannot write the report: {exc.strerror or exc}") from None
+    write_output(path, (json.dumps(report, indent=2, allow_nan=False) + "\n").encode("utf-8"), "report")

@@ -10,11 +10,13 @@ functions, with the Agg backend, so nothing needs a display.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import Any
 
 from .analysis import HYPOTHESES, measure_values
+from .files import write_output
 
 FIGURES = {
     "fig6": ("Objective performance", (("targets_found", "Robot targets found"), ("matches", "Human matches made"))),
@@ -87,11 +89,11 @@ def make_figure(report: dict[str, Any], name: str, path: str | Path) -> Path:
         fig.text(0.5, 0.01, f"Bars: means; error bars: {ERROR_BARS}; marks: one-tailed paired t-test",
                  ha="center", fontsize=8)
         fig.tight_layout(rect=(0, 0.04, 1, 1))
-        path = Path(path)
-        fig.savefig(path, format="png", metadata={"Software": None})
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", metadata={"Software": None})
     finally:
         plt.close(fig)
-    return path
+    return write_output(Path(path), buf.getvalue(), "figure")
 
 
 def write_figures(report: dict[str, Any], out_dir: str | Path) -> list[Path]:
