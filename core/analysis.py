@@ -19,9 +19,10 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .errors import InputError
+from .surveys import TLX_SCALES
 
 SCHEMA = 1
 """Report schema; also the session-log schema this module reads."""
@@ -40,7 +41,7 @@ DIRECTION_TEXT = {"greater": "robot > human", "less": "robot < human"}
 # The answer each forced-choice question predicts: the human-initiated round
 # needed more effort (H4's reading), the robot-initiated robot looked smarter.
 FORCED_CHOICE = {"more_effort": "human", "more_intelligent": "robot"}
-TLX_SUBSCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
+TLX_SUBSCALES = TLX_SCALES
 MEASURES = ("targets_found", "matches", "tlx", "sus", "handovers", "mean_response_s")
 
 
@@ -196,14 +197,6 @@ def read_json(path: Path) -> Any:
 
 # -- validation ---------------------------------------------------------------
 
-def _session_validator() -> Callable[[Any, str], Any] | None:
-    try:
-        from .session import validate_session  # the writer's own schema check
-    except ImportError:
-        return None
-    return validate_session
-
-
 def _num(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
@@ -228,32 +221,6 @@ def _score(survey, path, where: str, name: str) -> float | None:
     return float(score)
 
 
-def _check_tlx(tlx, path, where: str) -> float | None:
-    score = _score(tlx, path, f"{where}", "tlx")
-    if score is None:
-        return None
-    parts = [tlx.get(k) for k in TLX_SUBSCALES]
-    if all(p is not None for p in parts):
-        _need(all(_num(p) and 0 <= p <= 100 for p in parts), path, f"{where}: tlx subscales must be numbers in 0-100")
-        _need(abs(sum(parts) / 6 - score) < 0.01, path, f"{where}: tlx.score is not the mean of its six subscales")
-    return score
-
-
-def _check_sus(sus, path, where: str) -> float | None:
-    score = _score(sus, path, where, "sus")
-    if score is None:
-        return None
-    items = sus.get("items")
-    if items is not None:
-        _need(
-            isinstance(items, list) and len(items) == 10 and all(isinstance(i, int) and 1 <= i <= 5 for i in items),
-            path, f"{where}: sus.items must be 10 answers in 1-5",
-        )
-        expect = 2.5 * sum((v - 1) if k % 2 == 0 else (5 - v) for k, v in enumerate(items))
-        _need(abs(expect - score) < 0.01, path, f"{where}: sus.score does not match its items")
-    return score
-
-
 def parse_session(data: Any, path: str | Path) -> SessionRecord:
     """Check one parsed log and extract what the analysis uses; InputError if unusable."""
     path = str(path)
@@ -264,15 +231,15 @@ def parse_session(data: Any, path: str | Path) -> SessionRecord:
           f"schema must be a whole number (this version reads schema {SCHEMA}), got {schema!r}")
     _need(schema == SCHEMA, path,
           f"session-log schema {schema!r} is not supported (this version reads schema {SCHEMA})")
-    validator = _session_validator()
-    if validator is not None:
-        try:
-            validator(data, path)
-        except InputError:
-            raise
-        except (ValueError, TypeError, KeyError, AttributeError) as exc:
-            # A validator that trips over a malformed log is still a refusal.
-            raise InputError(path, f"not a valid session log ({type(exc).__name__}: {exc})") from None
+    from .session import validate_session  # the writer's own schema check, scores against answers included
+
+    try:
+        validate_session(data, path)
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        # A validator that trips over a malformed log is still a refusal.
+        raise InputError(path, f"not a valid session log ({type(exc).__name__}: {exc})") from None
     participant = data.get("participant")
     _need(isinstance(participant, str) and participant.strip() != "", path, "participant must be a non-empty string")
     _need(isinstance(data.get("pilot"), bool), path, "pilot must be true or false")
@@ -295,8 +262,8 @@ def parse_session(data: Any, path: str | Path) -> SessionRecord:
         lat = r.get("response_latency_s", [])
         _need(isinstance(lat, list) and all(_num(x) and x >= 0 for x in lat), path,
               f"{where}: response_latency_s must be a list of seconds >= 0")
-        tlx = _check_tlx(r.get("tlx"), path, where)
-        sus = _check_sus(r.get("sus"), path, where)
+        tlx = _score(r.get("tlx"), path, where, "tlx")
+        sus = _score(r.get("sus"), path, where, "sus")
         if data["complete"]:
             _need(tlx is not None and sus is not None, path, f"{where}: a complete session needs tlx and sus scores")
         elif tlx is None or sus is None:

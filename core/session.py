@@ -31,7 +31,7 @@ from . import __version__
 from .errors import InputError
 from .files import read_text
 from .study import CONDITIONS, check_participant
-from .surveys import TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
+from .surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
 SCHEMA = 1
 """Version of the session record; a reader refuses newer ones."""
@@ -685,7 +685,7 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
             if not _is_num(v) or not 0 <= v <= 100:
                 fail(f"{at}.tlx.{key}", f"expected a number 0-100, got {v!r}")
         mean = sum(tlx[k] for k in TLX_SCALES) / len(TLX_SCALES)
-        if abs(mean - tlx["score"]) > 1e-6:
+        if abs(mean - tlx["score"]) > SCORE_TOLERANCE:
             fail(f"{at}.tlx.score", f"{tlx['score']!r} is not the mean of the six scales ({mean:g})")
     sus = r.get("sus")
     if sus is not None:
@@ -695,7 +695,7 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
             if not _is_int(v) or not 1 <= v <= 5:
                 fail(f"{at}.sus.items[{j}]", f"expected an integer 1-5, got {v!r}")
         expect = sus_record(sus["items"])["score"]
-        if not _is_num(sus.get("score")) or abs(sus["score"] - expect) > 1e-6:
+        if not _is_num(sus.get("score")) or abs(sus["score"] - expect) > SCORE_TOLERANCE:
             fail(f"{at}.sus.score", f"expected {expect:g} for these items, got {sus.get('score')!r}")
     events = r["events"]
     if not isinstance(events, list):

@@ -25,6 +25,12 @@ class SurveyError(InputError, ValueError):
 TLX_SCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
 """The six NASA-TLX subscales, in the order they are asked."""
 
+SCORE_TOLERANCE = 0.5
+"""How far a logged TLX or SUS score may sit from the one its answers give. A score
+rounded to a whole number (by another tool writing the same log format) passes; a
+wrong SUS answer moves the score by 2.5 and is caught. TLX subscale errors summing
+to under 3 points are not caught; the logged score is the one analysed."""
+
 TLX_QUESTIONS: dict[str, dict[str, str]] = {
     "mental": {
         "title": "Mental demand",

@@ -241,3 +241,17 @@ def test_written_report_is_strict_json(tmp_path):
     back = json.loads(out.read_text())
     assert back == json.loads(json.dumps(report))
     assert not math.isnan(back["hypotheses"]["H2"]["paired"]["t"])
+
+
+def test_scores_rounded_by_another_tool_are_accepted_real_mismatches_are_not(tmp_path):
+    log = make_log("P01")
+    tlx = log["rounds"][0]["tlx"]
+    tlx.update(mental=48, physical=48, temporal=47)  # mean 46.33 -> written as 46 (rounded)
+    tlx["score"] = 46
+    (tmp_path / "P01.json").write_text(json.dumps(log))
+    report, _ = analysis.analyze_paths([tmp_path])
+    assert report["table"][0]["tlx"] == 46
+    log["rounds"][1]["sus"]["score"] += 2.5  # one answer's worth off
+    (tmp_path / "P01.json").write_text(json.dumps(log))
+    with pytest.raises(InputError, match=r"sus.score: expected 62.5 for these items, got 65.0"):
+        analysis.analyze_paths([tmp_path])
