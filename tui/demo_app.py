@@ -214,6 +214,18 @@ class DemoApp(App):
         self.alarm(message.beeps)
 
     # -- actions ----------------------------------------------------------------
+    HIDDEN_WHILE_TOO_SMALL = ("step", "cycle_metric", "fraction")
+    """Actions that change what the panels show: off while "terminal too small" hides them."""
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action in self.HIDDEN_WHILE_TOO_SMALL:
+            return self.view is not None and not self.view.too_small
+        return True
+
+    @on(SupervisionView.SizeChecked)
+    def _size_checked(self) -> None:
+        self.refresh_bindings()
+
     def _update_note(self) -> None:
         if self.view is None:
             return

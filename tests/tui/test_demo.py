@@ -162,15 +162,17 @@ async def test_too_small_terminal(policy, layout):
         assert view.too_small
         assert "terminal too small: need at least" in str(view.query_one("#too-small").render())
         # Keys do nothing unseen: no robot action, no card flip, until the terminal grows.
-        await pilot.press("f", "enter", "space")
+        metric, steps = app.metric, app.engine.stats.robot_actions
+        await pilot.press("f", "enter", "space", "n", "m", "plus")
         assert app.engine.stats.human_actions == 0 and view.cards.flips == 0
+        assert app.metric == metric and app.engine.stats.robot_actions == steps and app.fraction == 0.15
         await pilot.resize_terminal(*SIZE)
         await pilot.pause()
         assert not view.too_small
         await pilot.press("enter")
         assert view.cards.flips == 1
-        await pilot.press("f")
-        assert app.engine.stats.human_actions == 1
+        await pilot.press("f", "m")
+        assert app.engine.stats.human_actions == 1 and app.metric != metric
 
 
 @pytest.mark.parametrize(
