@@ -167,6 +167,10 @@ class DemoApp(App):
         if self.paused or self.view is None:
             return
         now = time.monotonic()
+        if self.view.too_small:
+            # Hidden behind "terminal too small": the robot waits rather than run (and alarm) unseen.
+            self._last = now
+            return
         self._t += now - self._last
         self._last = now
         self.view.advance(self._t)

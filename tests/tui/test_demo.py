@@ -163,6 +163,12 @@ async def test_too_small_terminal(policy, layout):
         assert "terminal too small: need at least" in str(view.query_one("#too-small").render())
         # Keys do nothing unseen: no robot action, no card flip, until the terminal grows.
         metric, steps = app.metric, app.engine.stats.robot_actions
+        # The interval timer's callback, running, 5 s after the last tick: the robot waits while hidden.
+        engine_t = app.engine.t
+        app.paused, app._last = False, app._last - 5.0
+        app._tick()
+        app.paused = True
+        assert app.engine.stats.robot_actions == steps and app.engine.t == engine_t
         await pilot.press("f", "enter", "space", "n", "m", "plus")
         assert app.engine.stats.human_actions == 0 and view.cards.flips == 0
         assert app.metric == metric and app.engine.stats.robot_actions == steps and app.fraction == 0.15

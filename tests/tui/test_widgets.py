@@ -151,3 +151,43 @@ async def test_too_small_says_so(policy):
         assert text.startswith("terminal too small: need at least ")
         assert text.endswith("have 80x24")
         assert not view.query_one("#panels").display
+
+
+def _maze_policy(tmp_path, name, rows):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(f"name: {name}\nstart_heading: E\nmap: |\n" + "".join(f"  {r}\n" for r in rows))
+    return train_policy(load_layout(path), 0, Settings(train=TrainConfig(episodes=30)))
+
+
+@pytest.mark.parametrize(
+    "name, rows, per_row",
+    [
+        ("corridor", ["S" + "." * 19, "." * 20], 1),  # wide: one heatmap a row, stacked
+        ("column", ["S."] + [".."] * 19, 8),  # tall and narrow: all eight side by side
+        ("tiny", ["S.", ".."], 8),
+    ],
+)
+async def test_odd_shaped_mazes_fit_120x40_with_the_heatmaps_rearranged(tmp_path, name, rows, per_row):
+    app = Host(_maze_policy(tmp_path, name, rows))
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        assert not view.too_small
+        heat = app.query_one(HeatmapView)
+        assert heat.maps_per_row() == per_row
+        assert heat.region.bottom <= 40 and heat.region.right <= 120
+        # The header is never cut, however narrow the maze.
+        assert app.query_one(GridView).size.width >= len("control:  HUMAN ")
+
+
+async def test_too_small_offers_the_nearest_size_first(policy):
+    app = Host(policy)
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        sizes = view.min_terminal_sizes()
+        assert len(sizes) >= 2 and all(not (a[0] <= b[0] and a[1] <= b[1]) for a in sizes for b in sizes if a != b)
+        text = str(view.query_one("#too-small").render())
+        nearest = min(sizes, key=lambda wh: max(wh[0], 100) * max(wh[1], 30))
+        assert text.startswith(f"terminal too small: need at least {nearest[0]}x{nearest[1]} (or ")
+        assert text.endswith("have 100x30")

@@ -21,6 +21,9 @@ from .glyphs import ARROWS, BALL, TRAP, c256, style
 HEADER_LINES = 2
 """Control line and alarm banner, above the maze border."""
 
+HEADER_MIN_WIDTH = 18
+"""Columns the header needs ("control:  HUMAN", " ⚠ HELP: act once "), however narrow the maze."""
+
 ALARM_BANNERS = (
     " ⚠ HELP: robot unsure, act once ",
     " ⚠ HELP: unsure, act once ",
@@ -83,7 +86,7 @@ class GridView(Widget):
         return 1
 
     def get_content_width(self, container: Size, viewport: Size) -> int:
-        return self.maze.cols * self.preferred_cell_width + 2
+        return max(self.maze.cols * self.preferred_cell_width + 2, HEADER_MIN_WIDTH)
 
     def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
         return HEADER_LINES + self.maze.rows + 2

@@ -25,7 +25,7 @@ from textual.widget import Widget
 from textual.widgets import Static
 
 from .cards import CardBoard
-from .grid import GridView
+from .grid import HEADER_MIN_WIDTH, GridView
 from .heatmap import HeatmapView
 from .status import StatusBar, StatusInfo
 
@@ -151,25 +151,45 @@ class SupervisionView(Widget, can_focus=True):
         return self.query_one(StatusBar)
 
     # -- size ---------------------------------------------------------------
-    def needed_size(self, grid_cell: int = 2) -> tuple[int, int]:
-        """(width, height) this view needs: grid cells `grid_cell` wide, two maps a row."""
+    HEATMAPS_PER_ROW = (8, 4, 2, 1)
+    """Side-by-side heatmap counts the heatmap widget may pick (the most that fit its width)."""
+
+    def needed_size(self, grid_cell: int = 2, per_row: int = 2) -> tuple[int, int]:
+        """(width, height) this view needs: grid cells `grid_cell` wide, `per_row` heatmaps side by side."""
         layout = self.policy.layout
-        grid_w, grid_h = layout.cols * grid_cell + 2, layout.rows + 4
+        grid_w, grid_h = max(layout.cols * grid_cell + 2, HEADER_MIN_WIDTH), layout.rows + 4
         card_w, card_h = self.board.size_needed if self.is_mounted else (23, 12)
         width = grid_w + card_w + 2 * PANEL_CHROME
         height = max(grid_h, card_h)
         if self.show_heatmap:
-            width += 2 * layout.cols * 2 + 1 + PANEL_CHROME
-            height = max(height, 4 * (layout.rows + 1) + 3)
+            blocks = -(-8 // per_row)
+            width += per_row * layout.cols * 2 + per_row - 1 + PANEL_CHROME
+            height = max(height, blocks * (layout.rows + 1) + 3)
         return width, height + 2 + 1  # panel borders, status bar
 
+    def arrangements(self, grid_cell: int = 2) -> list[tuple[int, int]]:
+        """The sizes that fit the view, one per heatmap row width; none needs more of both than another.
+
+        A wide maze fits short and wide terminals with two maps a row, or narrow
+        and tall ones with one; a tall narrow maze fits with eight a row.
+        """
+        sizes = sorted({self.needed_size(grid_cell, n) for n in (self.HEATMAPS_PER_ROW if self.show_heatmap else (2,))})
+        return [a for a in sizes if not any(b != a and b[0] <= a[0] and b[1] <= a[1] for b in sizes)]
+
+    def fits(self, width: int, height: int, grid_cell: int = 2) -> bool:
+        """True if some arrangement fits (the heatmaps then pick at least that many a row)."""
+        return any(width >= w and height >= h for w, h in self.arrangements(grid_cell))
+
     def min_terminal_size(self) -> tuple[int, int]:
-        """Terminal size needed, counting what the screen adds around this view."""
-        w, h = self.needed_size()
+        """The smallest-area terminal size that fits, counting what the screen adds around this view."""
+        return min(self.min_terminal_sizes(), key=lambda wh: wh[0] * wh[1])
+
+    def min_terminal_sizes(self) -> list[tuple[int, int]]:
+        """Every terminal size of `arrangements`, counting what the screen adds around this view."""
         app_w, app_h = self.app.size
         extra_w = max(0, app_w - self.size.width) if self.size.width else 0
         extra_h = max(0, app_h - self.size.height) if self.size.height else 0
-        return w + extra_w, h + extra_h
+        return [(w + extra_w, h + extra_h) for w, h in self.arrangements()]
 
     @property
     def too_small(self) -> bool:
@@ -180,14 +200,15 @@ class SupervisionView(Widget, can_focus=True):
 
     def _check_size(self) -> None:
         w, h = self.size
-        # Wide maze cells where they leave room for two heatmaps a row.
-        self.grid.preferred_cell_width = 3 if w >= self.needed_size(3)[0] else 2
-        need_w, need_h = self.needed_size()
-        small = w < need_w or h < need_h
+        # Wide maze cells where they still leave the heatmaps and cards room.
+        self.grid.preferred_cell_width = 3 if self.fits(w, h, 3) else 2
+        small = not self.fits(w, h)
         if small:
-            tw, th = self.min_terminal_size()
             aw, ah = self.app.size
-            self.query_one("#too-small", Static).update(f"terminal too small: need at least {tw}x{th}, have {aw}x{ah}")
+            # The size needing the least enlargement of this terminal first, one alternative after it.
+            sizes = sorted(self.min_terminal_sizes(), key=lambda wh: max(wh[0], aw) * max(wh[1], ah))
+            need = f"{sizes[0][0]}x{sizes[0][1]}" + (f" (or {sizes[1][0]}x{sizes[1][1]})" if len(sizes) > 1 else "")
+            self.query_one("#too-small", Static).update(f"terminal too small: need at least {need}, have {aw}x{ah}")
         changed = small != self.has_class("-too-small")
         self.set_class(small, "-too-small")
         if changed:
