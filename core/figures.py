@@ -96,6 +96,26 @@ def make_figure(report: dict[str, Any], name: str, path: str | Path) -> Path:
     return write_output(Path(path), buf.getvalue(), "figure")
 
 
+def check_figures_dir(out_dir: str | Path) -> Path:
+    """Refuse, before anything is written, a --plots folder that cannot take the figures."""
+    import os
+
+    from .errors import InputError
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "not a directory; --plots takes a folder for fig6.png and fig7.png")
+    base = out
+    while not base.exists() and base != base.parent:
+        base = base.parent  # the folder that mkdir would create the rest in
+    base = base if base.exists() else Path(".")
+    if not base.is_dir():
+        raise InputError(out, f"cannot create the figures folder: {str(base)!r} is not a directory")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise InputError(out, f"permission denied (cannot write in {str(base)!r})")
+    return out
+
+
 def write_figures(report: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """fig6.png and fig7.png in ``out_dir`` (created if needed)."""
     from .errors import InputError

@@ -164,6 +164,17 @@ def test_unwritable_outputs_are_one_line_errors(tmp_path, capsys, opt):
     one_line_error(capsys.readouterr().err, str(blocker))
 
 
+def test_a_bad_plots_folder_leaves_no_report_behind(tmp_path, capsys):
+    (tmp_path / "s").mkdir()
+    write_study(tmp_path / "s", n=3)
+    blocker = tmp_path / "plain-file"
+    blocker.write_text("x")
+    report = tmp_path / "report.json"
+    assert main(["analyze", str(tmp_path / "s"), "--out", str(report), "--plots", str(blocker / "figs")]) == 2
+    one_line_error(capsys.readouterr().err, str(blocker))
+    assert not report.exists()
+
+
 def test_out_is_a_directory(tmp_path, capsys):
     write_study(tmp_path, n=3)
     assert main(["analyze", str(tmp_path / "P01.json"), "--out", str(tmp_path)]) == 2

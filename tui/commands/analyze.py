@@ -127,12 +127,25 @@ def print_report(console, report, loaded) -> None:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from rich.console import Console
 
     from core.analysis import write_report
 
     console = Console()
     report, loaded = load_or_explain(args)
+    # Both outputs checked before either is written: a bad --plots must not leave a report behind.
+    if args.out:
+        from core.analysis import check_output_path
+        from core.files import check_writable
+
+        check_writable(args.out, "report", "--out")
+        check_output_path(Path(args.out), report["files"])
+    if args.plots:
+        from core.figures import check_figures_dir
+
+        check_figures_dir(args.plots)
     # Files first: a closed stdout (`| head`) must not cost the report.
     figures = []
     if args.out:
