@@ -244,26 +244,15 @@ def apply_mapping(settings: Settings, data: Any, source: str | Path | None,
 
 def _config_lines(root: Any, path: Path) -> dict[str, int]:
     """File line of each section and setting; a key given twice is an error."""
+    from .layout import _key_nodes
+
     lines: dict[str, int] = {}
-    if not isinstance(root, yaml.MappingNode):
-        return lines
-    for knode, vnode in root.value:
-        if not isinstance(knode, yaml.ScalarNode):
-            continue
-        section = knode.value
-        if section in lines:
-            raise InputError(path, f"duplicate section {section!r} (first on line {lines[section]})",
-                             knode.start_mark.line + 1)
-        lines[section] = knode.start_mark.line + 1
-        if isinstance(vnode, yaml.MappingNode):
-            for k2, _v2 in vnode.value:
-                if not isinstance(k2, yaml.ScalarNode):
-                    continue
-                key = f"{section}.{k2.value}"
-                if key in lines:
-                    raise InputError(path, f"duplicate setting {key} (first on line {lines[key]})",
-                                     k2.start_mark.line + 1)
-                lines[key] = k2.start_mark.line + 1
+    sections = _key_nodes(root, str(path), duplicate="duplicate section {key!r} (first on line {first})")
+    for section, (line, node) in sections.items():
+        lines[section] = line
+        braced = section.replace("{", "{{").replace("}", "}}")
+        settings = _key_nodes(node, str(path), duplicate=f"duplicate setting {braced}.{{key}} (first on line {{first}})")
+        lines.update({f"{section}.{key}": kline for key, (kline, _) in settings.items()})
     return lines
 
 

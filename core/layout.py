@@ -161,8 +161,10 @@ def _load_yaml(text: str, src: str) -> tuple[Any, Any]:
     return node, data
 
 
-def _key_nodes(root: Any, src: str) -> dict[str, tuple[int, Any]]:
-    """Line (1-based) of each top-level key and its value node; duplicate keys are an error."""
+def _key_nodes(root: Any, src: str,
+               duplicate: str = "duplicate key {key!r} (first on line {first})") -> dict[str, tuple[int, Any]]:
+    """Line (1-based) of each top-level key and its value node; duplicate keys are an error,
+    worded by `duplicate` (a format string of `key` and `first`)."""
     out: dict[str, tuple[int, Any]] = {}
     if isinstance(root, yaml.MappingNode):
         for k, v in root.value:
@@ -170,7 +172,7 @@ def _key_nodes(root: Any, src: str) -> dict[str, tuple[int, Any]]:
                 continue
             line = k.start_mark.line + 1
             if k.value in out:
-                raise InputError(src, f"duplicate key {k.value!r} (first on line {out[k.value][0]})", line)
+                raise InputError(src, duplicate.format(key=k.value, first=out[k.value][0]), line)
             out[k.value] = (line, v)
     return out
 

@@ -181,48 +181,23 @@ def study_config_from_dict(data: Any, source: str | Path | None = None, lines: d
     return replace(base or StudyConfig(), **changes).validate(src, lines)
 
 
-def _key_lines(text: str) -> dict[str, int]:
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return {}
-    out: dict[str, int] = {}
-    if isinstance(root, yaml.MappingNode):
-        for k, _ in root.value:
-            if isinstance(k, yaml.ScalarNode):
-                out[str(k.value)] = k.start_mark.line + 1
-    return out
+def _key_lines(root, source: str | Path) -> dict[str, int]:
+    """File line of each top-level setting; a setting given twice is an error
+    (YAML would silently keep the last one)."""
+    from .layout import _key_nodes
+
+    nodes = _key_nodes(root, str(source), duplicate="setting {key!r} given twice (first on line {first})")
+    return {k: line for k, (line, _) in nodes.items()}
 
 
 def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfig:
     """Validate study-config YAML text, or raise InputError."""
+    from .layout import _load_yaml  # one YAML reader, one set of messages
+
     if "\x00" in text:
         raise InputError(source, "not a text file (binary data)")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise InputError(source, f"not valid YAML ({problem})", None if mark is None else mark.line + 1) from None
-    _check_duplicate_keys(text, source)
-    return study_config_from_dict(data, source, _key_lines(text))
-
-
-def _check_duplicate_keys(text: str, source: str | Path) -> None:
-    """A setting given twice is an error (YAML would silently keep the last one)."""
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return
-    if not isinstance(root, yaml.MappingNode):
-        return
-    seen: dict[str, int] = {}
-    for k, _ in root.value:
-        if isinstance(k, yaml.ScalarNode):
-            line = k.start_mark.line + 1
-            if k.value in seen:
-                raise InputError(source, f"setting {k.value!r} given twice (first on line {seen[k.value]})", line)
-            seen[k.value] = line
+    root, data = _load_yaml(text, str(source))
+    return study_config_from_dict(data, source, _key_lines(root, source))
 
 
 def load_study_config(path: str | Path) -> StudyConfig:
