@@ -42,14 +42,15 @@ def resolve_layout(name_or_path: str | Path | None) -> Path:
     for cand in shipped:
         if cand.stem == str(name_or_path):
             return cand
-    for cand in shipped:  # the layout's own `name:` works too
+    from .errors import InputError
+    from .layout import load_layout
+
+    for cand in shipped:  # the layout's own `name:` works too (read as YAML: quoted names included)
         try:
-            head = cand.read_text(encoding="utf-8")
-        except OSError:
-            continue
-        for line in head.splitlines():
-            if line.startswith("name:") and line.split(":", 1)[1].split("#")[0].strip() == str(name_or_path):
+            if load_layout(cand).name == str(name_or_path):
                 return cand
+        except InputError:  # a broken shipped file is reported by `handover layouts`, not here
+            continue
     return p
 
 

@@ -489,3 +489,15 @@ def test_fuzz_bytes(tmp_path_factory, data):
         load_layout(path)
     except InputError as exc:
         assert "\n" not in str(exc) and str(exc).startswith(str(path))
+
+
+def test_a_shipped_layout_is_found_by_its_quoted_name(tmp_path, monkeypatch):
+    import core.resources as res
+
+    (tmp_path / "mine.yaml").write_text('name: "my-maze"  # quoted\nstart_heading: N\nmap: |\n  S.\n  ..\n')
+    (tmp_path / "broken.yaml").write_text("not: [a layout\n")
+    monkeypatch.setattr(res, "layouts_dir", lambda: tmp_path)
+    assert resolve_layout("my-maze") == tmp_path / "mine.yaml"
+    assert res.load_named_layout("my-maze").name == "my-maze"
+    with pytest.raises(InputError, match="no such file or shipped layout"):
+        res.load_named_layout("other")

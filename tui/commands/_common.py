@@ -41,15 +41,9 @@ def settings_from_args(args, **direct) -> "Settings":
 
 def layout_from_args(args) -> "Layout":
     """--layout as a file or a shipped name (default: the paper's maze); a miss lists the shipped names."""
-    from core.layout import load_layout
-    from core.resources import default_layout_path
+    from core.resources import load_named_layout
 
-    name = getattr(args, "layout", None)
-    if name is None:
-        return load_layout(default_layout_path())
-    from .layouts import _load
-
-    return _load(name)
+    return load_named_layout(getattr(args, "layout", None))
 
 
 @contextmanager

@@ -59,31 +59,10 @@ def run(args) -> int:
     return _list()
 
 
-def _resolve(name_or_path: str):
-    """A path as given, a shipped layout by file stem, or by its `name:`."""
-    from pathlib import Path
-
-    from core.layout import load_layout
-    from core.resources import layouts_dir, resolve_layout
-
-    path = resolve_layout(name_or_path)
-    if path.exists() or Path(name_or_path).suffix or len(Path(name_or_path).parts) > 1:
-        return path
-    for cand in sorted(layouts_dir().glob("*.yaml")):
-        try:
-            if load_layout(cand).name == name_or_path:
-                return cand
-        except Exception:  # a broken shipped file is reported by `layouts`, not here
-            continue
-    return path
-
-
 def _load(name_or_path: str):
-    from core.layout import load_layout
     from core.resources import load_named_layout
 
-    path = _resolve(name_or_path)
-    return load_layout(path) if path.exists() else load_named_layout(name_or_path)
+    return load_named_layout(name_or_path)
 
 
 def _summary(layout) -> str:
