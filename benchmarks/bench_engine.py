@@ -30,11 +30,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from core.config import Settings, apply_overrides  # noqa: E402
-from core.layout import load_layout  # noqa: E402
+from core.sim.config import Settings, apply_overrides  # noqa: E402
+from core.sim.layout import load_layout  # noqa: E402
 from core.resources import default_layout_path  # noqa: E402
-from core.train import compiled_kernel, train_batch, train_env_reference  # noqa: E402
-from core.world import World, draw_envs  # noqa: E402
+from core.sim.train import compiled_kernel, train_batch, train_env_reference  # noqa: E402
+from core.sim.world import World, draw_envs  # noqa: E402
 
 
 def machine() -> str:
@@ -58,7 +58,7 @@ def rate(fn, *args) -> tuple[float, int, float]:
 
 def child_protocol(envs: int, episodes: int) -> None:
     """Run the full protocol and print its figures as JSON (peak RSS of this process)."""
-    from core.evaluate import run_evaluation
+    from core.sim.evaluate import run_evaluation
 
     settings = apply_overrides(Settings(), [f"evaluate.envs={envs}", f"train.episodes={episodes}"])
     layout = load_layout(default_layout_path())

@@ -26,9 +26,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    from core.pilot import run_pilot, study_policy
+    from core.analysis.pilot import run_pilot, study_policy
     from core.resources import studies_dir
-    from core.study import load_study_config
+    from core.study.config import load_study_config
 
     cfg = load_study_config(studies_dir() / "paper.yaml")
     n = args.participants

@@ -146,8 +146,8 @@ def main() -> int:
     args = ap.parse_args()
 
     sys.path.insert(0, str(ROOT))
-    from core.layout import load_layout
-    from core.policyfile import cached_policy
+    from core.sim.layout import load_layout
+    from core.sim.policyfile import cached_policy
     from core.resources import default_layout_path
 
     cache = tempfile.mkdtemp(prefix="handover-bench-")

@@ -20,9 +20,9 @@ from typing import Callable
 
 import numpy as np
 
-from core.config import Settings
-from core.train import TrainedTables
-from core.world import EnvSpec, World
+from core.sim.config import Settings
+from core.sim.train import TrainedTables
+from core.sim.world import EnvSpec, World
 
 Progress = Callable[[int, int], None]
 """progress(done, total) callback; done/total count episodes over the batch."""

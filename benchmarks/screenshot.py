@@ -19,8 +19,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 async def shoot(out: Path) -> None:
     sys.path.insert(0, str(ROOT))
-    from core.layout import load_layout
-    from core.policyfile import cached_policy
+    from core.sim.layout import load_layout
+    from core.sim.policyfile import cached_policy
     from core.resources import default_layout_path
     from tui.demo_app import DemoApp
 

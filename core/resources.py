@@ -42,8 +42,8 @@ def resolve_layout(name_or_path: str | Path | None) -> Path:
     for cand in shipped:
         if cand.stem == str(name_or_path):
             return cand
-    from .errors import InputError
-    from .layout import load_layout
+    from core.errors import InputError
+    from core.sim.layout import load_layout
 
     for cand in shipped:  # the layout's own `name:` works too (read as YAML: quoted names included)
         try:
@@ -68,8 +68,8 @@ def load_named_layout(name_or_path: str | Path | None, source: str | Path | None
     A miss is one InputError listing the shipped names; with `source` (the
     config file that named the layout) the error names that file.
     """
-    from .errors import InputError
-    from .layout import load_layout
+    from core.errors import InputError
+    from core.sim.layout import load_layout
 
     path = resolve_layout(name_or_path)
     if not path.exists() and not path.is_symlink():

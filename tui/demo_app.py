@@ -20,12 +20,12 @@ from textual.binding import Binding
 from textual.containers import Container, Vertical
 from textual.widgets import Footer, Header, Label, ProgressBar
 
-from core.cards import CardGame
-from core.config import Settings
-from core.controllers import make_controller
+from core.study.cards import CardGame
+from core.sim.config import Settings
+from core.study.controllers import make_controller
 from core.errors import InputError
-from core.metrics import METRICS
-from core.round import RoundConfig, RoundEngine
+from core.sim.metrics import METRICS
+from core.study.round import RoundConfig, RoundEngine
 
 from .widgets.supervision import SupervisionView
 
@@ -110,7 +110,7 @@ class DemoApp(App):
 
     @work(thread=True, exclusive=True)
     def train(self) -> None:
-        from core.policyfile import cached_policy
+        from core.sim.policyfile import cached_policy
 
         def progress(done: int, total: int) -> None:
             self.call_from_thread(self._progress, done, total)

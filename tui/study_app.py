@@ -1,7 +1,7 @@
 """The study flow: start, onboarding and practice, two rounds with surveys, final survey, end.
 
 StudyApp only orchestrates; every answer and every round event goes through
-`core.session.SessionLog` the moment it exists (a JSONL journal, flushed at
+`core.study.session.SessionLog` the moment it exists (a JSONL journal, flushed at
 once, plus an atomically rewritten JSON record), so quitting, Ctrl+C or a
 closed terminal lose nothing and `handover study --resume P07` continues at
 the next round boundary. What comes next is always read from
@@ -24,11 +24,11 @@ from textual.app import App
 from textual.binding import Binding
 from textual.message import Message
 
-from core.controllers import make_controller
+from core.study.controllers import make_controller
 from core.errors import InputError
-from core.round import RoundEngine
-from core.cards import CardGame
-from core.session import SessionLog
+from core.study.round import RoundEngine
+from core.study.cards import CardGame
+from core.study.session import SessionLog
 
 from .screens.end import EndScreen
 from .screens.final_survey import FinalSurveyScreen
@@ -51,7 +51,7 @@ PRACTICE_INDEX = 100
 
 def policy_settings(config: Any):
     """The training settings of a study's policy (its episodes, defaults otherwise)."""
-    from core.config import HandoverConfig, Settings, TrainConfig
+    from core.sim.config import HandoverConfig, Settings, TrainConfig
 
     return Settings(
         train=replace(TrainConfig(), episodes=int(config.episodes)),

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from core.config import Settings, apply_overrides
-from core.layout import load_layout, parse_layout
+from core.sim.config import Settings, apply_overrides
+from core.sim.layout import load_layout, parse_layout
 from core.resources import default_layout_path
 
 TINY = """\

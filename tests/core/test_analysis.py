@@ -1,4 +1,4 @@
-"""core.analysis: loading and refusing logs, the table, H1-H4 and the report."""
+"""core.analysis.logs: loading and refusing logs, the table, H1-H4 and the report."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import pytest
 from scipy import stats as ss
 
-from core import analysis
+from core.analysis import logs as analysis
 from core.errors import InputError
 
 

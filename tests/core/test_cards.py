@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.cards import CardGame, grid_shape
+from core.study.cards import CardGame, grid_shape
 from core.errors import InputError
 
 

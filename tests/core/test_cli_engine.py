@@ -55,17 +55,17 @@ def test_train_saves_policy(tmp_path, capsys):
     out = tmp_path / "p.npz"
     assert main(["train", "--seed", "5", "--episodes", "300", "--out", str(out), "--quiet"]) == 0
     assert out.exists() and "accuracy" in capsys.readouterr().out
-    from core.policyfile import load_policy
+    from core.sim.policyfile import load_policy
 
     assert load_policy(out).seed == 5
 
 
 def test_ctrl_c_is_clean(monkeypatch, capsys):
-    import core.evaluate
+    import core.sim.evaluate
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(core.evaluate, "run_evaluation", interrupted)
+    monkeypatch.setattr(core.sim.evaluate, "run_evaluation", interrupted)
     assert main(["evaluate", "--quiet"]) == 130
     assert "interrupted" in capsys.readouterr().err

@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from core.controllers import CONTROLLERS, HandoverController, make_controller, register
-from core.controllers.robot import RobotInitiated, unconfident_mask
+from core.study.controllers import CONTROLLERS, HandoverController, make_controller, register
+from core.study.controllers.robot import RobotInitiated, unconfident_mask
 from core.errors import InputError
 
 

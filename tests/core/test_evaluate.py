@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from core.evaluate import (auroc, autonomy_rollouts, confusion, flag_unconfident, rates, run_evaluation)
-from core.oracle import evaluable_masks, rollout_accuracy, shortest_paths, value_iteration
-from core.world import EnvSpec, World, draw_envs
+from core.sim.evaluate import (auroc, autonomy_rollouts, confusion, flag_unconfident, rates, run_evaluation)
+from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths, value_iteration
+from core.sim.world import EnvSpec, World, draw_envs
 
 from engine_helpers import default_layout, settings, tiny_layout
 

@@ -65,7 +65,7 @@ def test_importing_all_of_core_loads_neither_textual_nor_rich():
     report = run_probe()
     expected = {"core." + p.stem for p in CORE_DIR.glob("*.py") if p.stem != "__init__"}
     assert expected <= set(report["modules"]) | {f.split(":")[0] for f in report["failed"]}
-    assert {"core.layout", "core.world", "core.errors", "core.config", "core.resources"} <= set(report["modules"])
+    assert {"core.sim.layout", "core.sim.world", "core.errors", "core.sim.config", "core.resources"} <= set(report["modules"])
     assert not report["failed"], "core modules failed to import:\n" + "\n".join(report["failed"])
     assert report["forbidden"] == [], f"core pulled in {report['forbidden']} via {report['culprits']}"
 

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from core.errors import InputError
-from core.layout import HEADINGS, MAX_FILE_BYTES, Layout, layout_from_dict, load_layout, parse_layout, reachable
+from core.sim.layout import HEADINGS, MAX_FILE_BYTES, Layout, layout_from_dict, load_layout, parse_layout, reachable
 from core.resources import default_layout_path, layouts_dir, resolve_layout
 
 SPEC_EXAMPLE_MAP = """\

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from core.metrics import METRICS, compute_scores, gap_top2, hucb_bound
-from core.train import TrainedTables
+from core.sim.metrics import METRICS, compute_scores, gap_top2, hucb_bound
+from core.sim.train import TrainedTables
 
 from engine_helpers import settings
 

@@ -1,4 +1,4 @@
-"""core.pilot: simulated participants through the whole protocol."""
+"""core.analysis.pilot: simulated participants through the whole protocol."""
 
 from __future__ import annotations
 
@@ -8,15 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core import pilot
-from core.analysis import analyze_paths, parse_session
-from core.config import Settings
+from core.analysis import pilot
+from core.analysis.logs import analyze_paths, parse_session
+from core.sim.config import Settings
 from core.errors import InputError
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
-from core.session import validate_session
-from core.study import StudyConfig
+from core.study.session import validate_session
+from core.study.config import StudyConfig
 
 CFG = StudyConfig(round_s=30.0, episodes=800)
 
@@ -127,7 +127,7 @@ def test_surveys_follow_workload():
     calm = pilot.Experience(duration_s=120, robot_panel_s=5, driving_s=1, interruptions=1)
     busy = pilot.Experience(duration_s=120, robot_panel_s=80, driving_s=40, interruptions=20)
     rng = np.random.default_rng(0)
-    from core.surveys import sus_score, tlx_score
+    from core.study.surveys import sus_score, tlx_score
 
     calm_tlx = np.mean([tlx_score(pilot.tlx_answers(p, calm, rng)) for _ in range(20)])
     busy_tlx = np.mean([tlx_score(pilot.tlx_answers(p, busy, rng)) for _ in range(20)])

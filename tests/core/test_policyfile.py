@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from core.errors import InputError
-from core.layout import load_layout
-from core.policyfile import cached_policy, load_policy, save_policy, train_policy
+from core.sim.layout import load_layout
+from core.sim.policyfile import cached_policy, load_policy, save_policy, train_policy
 from core.resources import layouts_dir
 
 from engine_helpers import default_layout, settings

@@ -13,7 +13,7 @@ import os
 
 import pytest
 
-from core import analysis, stats
+from core.analysis import logs as analysis, stats
 from core.errors import InputError
 from tui.cli import main
 
@@ -241,7 +241,7 @@ def test_power_table_fits_80_columns(tmp_path, capsys, monkeypatch):
 # -- pilot ------------------------------------------------------------------
 
 def test_pilot_refuses_the_same_simulated_people_at_another_id_width(tmp_path):
-    from core.pilot import run_pilot
+    from core.analysis.pilot import run_pilot
 
     (tmp_path / "SIM001.json").write_text("{}")  # participant 1 of an earlier 100-participant run
     with pytest.raises(InputError, match="already holds session SIM001"):

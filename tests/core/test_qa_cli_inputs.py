@@ -8,10 +8,10 @@ import threading
 import numpy as np
 import pytest
 
-from core.config import Settings, apply_overrides, load_config
+from core.sim.config import Settings, apply_overrides, load_config
 from core.errors import InputError
 from core.files import check_writable, write_output
-from core.layout import parse_layout
+from core.sim.layout import parse_layout
 from tui.cli import main
 
 
@@ -25,12 +25,12 @@ def _one_line_exit_2(capsys, argv, *needles):
 
 
 def _no_run(monkeypatch):
-    import core.evaluate
+    import core.sim.evaluate
 
     def fail(*a, **k):
         raise AssertionError("the run should have been refused before it started")
 
-    monkeypatch.setattr(core.evaluate, "run_evaluation", fail)
+    monkeypatch.setattr(core.sim.evaluate, "run_evaluation", fail)
 
 
 # --- experiment configs ------------------------------------------------------------------
@@ -102,10 +102,10 @@ def test_int_settings_accept_yaml_1_1_exponents():
 
 
 def test_huge_horizon_is_capped_at_the_state_count():
-    from core.layout import load_layout
-    from core.oracle import rollout_accuracy
+    from core.sim.layout import load_layout
+    from core.sim.oracle import rollout_accuracy
     from core.resources import default_layout_path
-    from core.world import World, draw_envs
+    from core.sim.world import World, draw_envs
 
     layout = load_layout(default_layout_path())
     world = World(layout)
@@ -116,8 +116,8 @@ def test_huge_horizon_is_capped_at_the_state_count():
 
 
 def test_tables_too_big_for_memory_are_refused_up_front():
-    from core.train import check_table_memory
-    from core.world import World
+    from core.sim.train import check_table_memory
+    from core.sim.world import World
 
     rows = "\n".join("  " + "." * 256 for _ in range(255)) + "\n  S" + "." * 255
     layout = parse_layout(f"name: huge\nstart_heading: N\nmap: |\n{rows}\n", "huge.yaml")
@@ -190,7 +190,7 @@ def test_check_writable_accepts_a_new_file(tmp_path):
 
 @pytest.mark.parametrize("name", ['"#1"', '"yes"', '"2024"', "maze:one"])
 def test_policy_round_trips_names_yaml_would_retype(name, tmp_path):
-    from core.policyfile import load_policy, save_policy, train_policy
+    from core.sim.policyfile import load_policy, save_policy, train_policy
 
     layout = parse_layout(f"name: {name}\nstart_heading: E\nmap: |\n  ....\n  S..#\n", "n.yaml")
     settings = apply_overrides(Settings(), ["train.episodes=20"])
@@ -200,14 +200,14 @@ def test_policy_round_trips_names_yaml_would_retype(name, tmp_path):
 
 
 def test_policy_directory_is_named_clearly(tmp_path):
-    from core.policyfile import load_policy
+    from core.sim.policyfile import load_policy
 
     with pytest.raises(InputError, match="is a directory, not a policy file"):
         load_policy(tmp_path)
 
 
 def test_policy_cache_stays_inside_its_folder(tmp_path):
-    from core.policyfile import cached_policy
+    from core.sim.policyfile import cached_policy
 
     layout = parse_layout("name: ../../escape\nstart_heading: N\nmap: |\n  ...\n  S..\n", "e.yaml")
     cache = tmp_path / "a" / "b" / "cache"
@@ -240,12 +240,12 @@ def test_unknown_layout_name_lists_the_shipped_ones(capsys, monkeypatch):
 
 
 def test_internal_error_is_one_line(capsys, monkeypatch):
-    import core.evaluate
+    import core.sim.evaluate
 
     def broken(*a, **k):
         raise ValueError("first line\nsecond line\n   third")
 
-    monkeypatch.setattr(core.evaluate, "run_evaluation", broken)
+    monkeypatch.setattr(core.sim.evaluate, "run_evaluation", broken)
     assert main(["evaluate", "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "first line second line third" in err
@@ -254,7 +254,7 @@ def test_internal_error_is_one_line(capsys, monkeypatch):
 def test_swallowed_ctrl_c_still_exits_130(capsys, monkeypatch, tmp_path):
     # Python drops a KeyboardInterrupt raised in some internal callbacks, and
     # numpy turns one during its import into ImportError: the exit is still 130.
-    import core.evaluate
+    import core.sim.evaluate
     import tui.cli
 
     def swallowed(*a, **k):
@@ -264,7 +264,7 @@ def test_swallowed_ctrl_c_still_exits_130(capsys, monkeypatch, tmp_path):
             pass
         raise ImportError("Importing the numpy C-extensions failed")
 
-    monkeypatch.setattr(core.evaluate, "run_evaluation", swallowed)
+    monkeypatch.setattr(core.sim.evaluate, "run_evaluation", swallowed)
     assert main(["evaluate", "--quiet", "--out", str(tmp_path / "r.json")]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert not (tmp_path / "r.json").exists()
@@ -283,8 +283,8 @@ def test_no_progress_bar_residue_when_stderr_is_not_a_terminal(capsys, tmp_path)
 def test_results_do_not_depend_on_the_batch_size():
     # evaluate.chunk (or the automatic batch of a large layout) is a memory
     # knob: the autonomy rollouts' starts used to be drawn batch by batch.
-    from core.evaluate import run_evaluation
-    from core.layout import load_layout
+    from core.sim.evaluate import run_evaluation
+    from core.sim.layout import load_layout
     from core.resources import default_layout_path
 
     layout = load_layout(default_layout_path())

@@ -8,13 +8,13 @@ import os
 import numpy as np
 import pytest
 
-from core import session as session_mod
-from core.cards import CardGame
-from core.controllers import make_controller
+from core.study import session as session_mod
+from core.study.cards import CardGame
+from core.study.controllers import make_controller
 from core.errors import InputError
-from core.layout import parse_layout
-from core.round import RoundConfig, RoundEngine
-from core.session import (
+from core.sim.layout import parse_layout
+from core.study.round import RoundConfig, RoundEngine
+from core.study.session import (
     ROUND_KEYS,
     TOP_KEYS,
     SessionLog,
@@ -23,9 +23,9 @@ from core.session import (
     recover_session,
     validate_session,
 )
-from core.study import StudyConfig, condition_order
-from core.surveys import TLX_SCALES
-from core.world import EnvSpec, World
+from core.study.config import StudyConfig, condition_order
+from core.study.surveys import TLX_SCALES
+from core.sim.world import EnvSpec, World
 
 MAZE = "name: tiny\nstart_heading: E\nmap: |\n  S...\n  ....\n  .#..\n"
 LAYOUT = parse_layout(MAZE, "tiny")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from core.session import SessionLog, read_journal
+from core.study.session import SessionLog, read_journal
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[2]
 # lines are on disk.
 WRITER = r"""
 import sys, time
-from core.session import SessionLog
-from core.study import StudyConfig
+from core.study.session import SessionLog
+from core.study.config import StudyConfig
 log = SessionLog.create(
     sys.argv[1], "P01", StudyConfig(), {"name": "t", "map": "S.\n..", "start_heading": "N"},
     {"sha256": None, "seed": 0, "episodes": 1}, ["robot", "human"],

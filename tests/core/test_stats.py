@@ -1,4 +1,4 @@
-"""core.stats against scipy and textbook values on fixed data."""
+"""core.analysis.stats against scipy and textbook values on fixed data."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats as ss
 
-from core import stats
+from core.analysis import stats
 
 # Fixed data in the paper's range: targets found per participant.
 ROBOT = np.array([24, 26, 22, 25, 23, 27, 21], float)

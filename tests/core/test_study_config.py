@@ -8,7 +8,7 @@ import pytest
 
 from core.errors import InputError
 from core.resources import studies_dir
-from core.study import (
+from core.study.config import (
     StudyConfig,
     apply_study_overrides,
     check_participant,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from core.errors import InputError
-from core.surveys import (
+from core.study.surveys import (
     FINAL_QUESTIONS,
     SUS_ITEMS,
     TLX_QUESTIONS,

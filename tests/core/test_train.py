@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from core.train import TrainedTables, train_batch, train_env_reference
-from core.world import World, draw_envs
+from core.sim.train import TrainedTables, train_batch, train_env_reference
+from core.sim.world import World, draw_envs
 
 from engine_helpers import default_layout, settings, tiny_layout
 

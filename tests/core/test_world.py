@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from core.errors import InputError
-from core.layout import DCOL, DROW, HEADINGS, load_layout, parse_layout, reachable
+from core.sim.layout import DCOL, DROW, HEADINGS, load_layout, parse_layout, reachable
 from core.resources import layouts_dir, resolve_layout
-from core.world import (
+from core.sim.world import (
     ACTIONS,
     REWARD_GOAL,
     REWARD_STEP,

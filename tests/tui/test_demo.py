@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from core.config import Settings, TrainConfig
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.sim.config import Settings, TrainConfig
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
 from tui.cli import main
 from tui.demo_app import DemoApp
@@ -221,13 +221,13 @@ async def test_space_is_offered_only_where_it_hands_over(policy, layout, control
 
 
 async def test_a_training_error_inside_the_app_is_one_line_exit_2(layout, monkeypatch):
-    import core.policyfile
+    import core.sim.policyfile
     from core.errors import InputError
 
     def refuse(*args, **kwargs):
         raise InputError("maze.yaml", "the training tables of one environment would need 9.0 GiB")
 
-    monkeypatch.setattr(core.policyfile, "cached_policy", refuse)
+    monkeypatch.setattr(core.sim.policyfile, "cached_policy", refuse)
     app = DemoApp(layout, autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
         for _ in range(100):

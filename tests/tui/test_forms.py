@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from textual.app import App
 
-from core.surveys import sus_score, tlx_score
+from core.study.surveys import sus_score, tlx_score
 from tui.screens.final_survey import FinalSurveyScreen
 from tui.screens.sus import Likert, SusItem, SusScreen
 from tui.screens.tlx import ScoreInput, TlxScale, TlxScreen

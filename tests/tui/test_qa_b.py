@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from textual.app import App, ComposeResult
 
-from core.cards import CardGame
-from core.config import Settings, TrainConfig
-from core.controllers import make_controller
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.study.cards import CardGame
+from core.sim.config import Settings, TrainConfig
+from core.study.controllers import make_controller
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
-from core.round import RoundConfig, RoundEngine
+from core.study.round import RoundConfig, RoundEngine
 from tui.widgets import GridView, SupervisionView
 from tui.widgets.supervision import WIDGETS_TCSS
 
@@ -61,8 +61,8 @@ async def test_alarm_banner_keeps_act_once_on_narrow_grid(policy, size):
 def test_participant_id_differing_only_in_case_is_refused(tmp_path, capsys, monkeypatch):
     # P07 played; the experimenter types p07: on Linux that used to start a
     # second session for participant 7 (on macOS it is the very same file).
-    from core.session import SessionLog
-    from core.study import StudyConfig
+    from core.study.session import SessionLog
+    from core.study.config import StudyConfig
     from tui.cli import main
 
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
@@ -93,7 +93,7 @@ async def test_timed_practice_is_not_announced_as_untimed(tmp_path, monkeypatch)
     # and bannered "(no time limit ...)" while the status bar counted down.
     from textual.widgets import Static
 
-    from core.study import StudyConfig, condition_order
+    from core.study.config import StudyConfig, condition_order
     from tui.screens.onboarding import PAGES, OnboardingScreen, PracticeScreen
     from tui.screens.start import StartScreen
     from tui.study_app import StudyApp
@@ -157,7 +157,7 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
     # small" while its clock, the robot and the alarms ran on unseen.
     from textual.widgets import Static
 
-    from core.study import StudyConfig
+    from core.study.config import StudyConfig
     from tui.screens.round import RoundScreen
     from tui.study_app import StudyApp
 
@@ -199,7 +199,7 @@ async def test_round_banner_wraps_instead_of_cutting_the_keys_off(tmp_path, monk
     # "c: switch condition) ·", so the condition's keys were never shown.
     from textual.widgets import Static
 
-    from core.study import StudyConfig
+    from core.study.config import StudyConfig
     from tui.study_app import StudyApp
 
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from core.config import Settings, TrainConfig
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.sim.config import Settings, TrainConfig
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
 from tui.demo_app import DemoApp
 

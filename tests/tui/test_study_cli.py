@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from core.session import SessionLog, read_journal
-from core.study import StudyConfig
+from core.study.session import SessionLog, read_journal
+from core.study.config import StudyConfig
 from tui.cli import build_parser, main
 from tui.commands.study import build_app
 from tui.screens.onboarding import OnboardingScreen
@@ -30,7 +30,7 @@ def one_error_line(capsys) -> str:
 
 
 def make_session(folder, participant="P07"):
-    from core.layout import load_layout
+    from core.sim.layout import load_layout
     from core.resources import default_layout_path
 
     log = SessionLog.create(folder, participant, StudyConfig(), load_layout(default_layout_path()),

@@ -6,12 +6,12 @@ import json
 
 import pytest
 
-from core.config import Settings, TrainConfig
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.sim.config import Settings, TrainConfig
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
-from core.session import SessionLog, load_session, read_journal, validate_session
-from core.study import StudyConfig, condition_order
+from core.study.session import SessionLog, load_session, read_journal, validate_session
+from core.study.config import StudyConfig, condition_order
 from tui.screens.end import EndScreen
 from tui.screens.final_survey import FinalSurveyScreen
 from tui.screens.onboarding import OnboardingScreen, PracticeScreen

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from core.session import recover_session
+from core.study.session import recover_session
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="needs a Linux pseudo-terminal")
 

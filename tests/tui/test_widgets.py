@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from textual.app import App, ComposeResult
 
-from core.cards import CardGame
-from core.config import Settings, TrainConfig
-from core.controllers import make_controller
-from core.layout import load_layout
-from core.policyfile import train_policy
+from core.study.cards import CardGame
+from core.sim.config import Settings, TrainConfig
+from core.study.controllers import make_controller
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
-from core.round import RoundConfig, RoundEngine
+from core.study.round import RoundConfig, RoundEngine
 from tui.widgets import CardBoard, GridView, HeatmapView, SupervisionView
 from tui.widgets.heatmap import FLAGGED
 from tui.widgets.supervision import WIDGETS_TCSS

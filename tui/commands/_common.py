@@ -7,8 +7,8 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the real imports stay inside the functions: --help must be fast
-    from core.config import Settings
-    from core.layout import Layout
+    from core.sim.config import Settings
+    from core.sim.layout import Layout
 
 
 def add_settings_args(p: argparse.ArgumentParser) -> None:
@@ -25,7 +25,7 @@ def add_layout_arg(p: argparse.ArgumentParser) -> None:
 
 def settings_from_args(args, **direct) -> "Settings":
     """Defaults, then --config, then explicit options (direct), then --set."""
-    from core.config import Settings, apply_mapping, apply_overrides, load_config
+    from core.sim.config import Settings, apply_mapping, apply_overrides, load_config
 
     settings = Settings()
     if getattr(args, "config", None):

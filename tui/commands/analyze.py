@@ -47,7 +47,7 @@ def load_or_explain(args):
     """analyze_paths, naming every skipped file on stderr when nothing is left (then the error)."""
     from rich.console import Console
 
-    from core.analysis import NoSessionsError, analyze_paths
+    from core.analysis.logs import NoSessionsError, analyze_paths
 
     try:
         return analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
@@ -60,7 +60,7 @@ def print_report(console, report, loaded) -> None:
     """Rich tables of the participant x condition table, H1-H4 and the forced choices."""
     from rich.table import Table
 
-    from core.analysis import HYPOTHESES, MEASURES
+    from core.analysis.logs import HYPOTHESES, MEASURES
 
     pilots = sum(1 for s in loaded.sessions if s.pilot)
     kinds = f"{len(loaded.sessions) - pilots} real, {pilots} pilot"
@@ -119,7 +119,7 @@ def print_report(console, report, loaded) -> None:
     f = Table(title="Forced choice (one-sided binomial vs 50%)")
     for col in ("question", "robot", "human", "predicted", "p"):
         f.add_column(col)
-    from core.analysis import FORCED_CHOICE
+    from core.analysis.logs import FORCED_CHOICE
 
     for q, r in report["forced_choice"].items():
         f.add_row(q, str(r["robot"]), str(r["human"]), FORCED_CHOICE[q], fmt_p(r["p"]))
@@ -131,19 +131,19 @@ def run(args) -> int:
 
     from rich.console import Console
 
-    from core.analysis import write_report
+    from core.analysis.logs import write_report
 
     console = Console()
     report, loaded = load_or_explain(args)
     # Both outputs checked before either is written: a bad --plots must not leave a report behind.
     if args.out:
-        from core.analysis import check_output_path
+        from core.analysis.logs import check_output_path
         from core.files import check_writable
 
         check_writable(args.out, "report", "--out")
         check_output_path(Path(args.out), report["files"])
     if args.plots:
-        from core.figures import check_figures_dir
+        from core.analysis.figures import check_figures_dir
 
         check_figures_dir(args.plots)
     # Files first: a closed stdout (`| head`) must not cost the report.
@@ -151,14 +151,14 @@ def run(args) -> int:
     if args.out:
         write_report(report, args.out, inputs=report["files"])
     if args.plots:
-        from core.figures import write_figures
+        from core.analysis.figures import write_figures
 
         figures = write_figures(report, args.plots)
     print_report(console, report, loaded)
     if args.out:
         console.print(f"report: {args.out}", highlight=False)
     if args.plots:
-        from core.figures import ERROR_BARS
+        from core.analysis.figures import ERROR_BARS
 
         for p in figures:
             console.print(f"figure: {p}", highlight=False)

@@ -32,13 +32,13 @@ def run(args) -> int:
     import math
     import os
 
-    from core.config import Settings, apply_overrides, load_config
+    from core.sim.config import Settings, apply_overrides, load_config
     from core.errors import InputError
-    from core.metrics import METRICS
+    from core.sim.metrics import METRICS
     from core.resources import load_named_layout
 
     if args.controller not in CONTROLLER_CHOICES:
-        from core.controllers import CONTROLLERS
+        from core.study.controllers import CONTROLLERS
 
         if args.controller not in CONTROLLERS:
             raise InputError("--controller", f"unknown controller {args.controller!r} (known: {', '.join(sorted(CONTROLLERS))})")
@@ -63,7 +63,7 @@ def run(args) -> int:
     layout = load_named_layout(args.layout) if (args.layout or not args.policy) else None
     policy = None
     if args.policy:
-        from core.policyfile import load_policy
+        from core.sim.policyfile import load_policy
 
         policy = load_policy(args.policy, layout)
         layout = policy.layout

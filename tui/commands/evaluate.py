@@ -29,9 +29,9 @@ def run(args) -> int:
     from pathlib import Path
 
     from core.errors import InputError
-    from core.evaluate import run_evaluation
+    from core.sim.evaluate import run_evaluation
     from core.files import check_writable
-    from core.figures_sim import figure_format
+    from core.sim.figures import figure_format
 
     settings = settings_from_args(args, **{"evaluate.envs": args.envs, "train.episodes": args.episodes,
                                            "evaluate.seed": args.seed})
@@ -56,7 +56,7 @@ def run(args) -> int:
         _write_json(Path(args.out), results)
         print(f"results written to {args.out}")
     if args.plot is not None:
-        from core.figures_sim import plot_fig5
+        from core.sim.figures import plot_fig5
 
         plot_fig5(results, args.plot)
         print(f"figure written to {args.plot}")

@@ -66,7 +66,7 @@ def _load(name_or_path: str):
 
 
 def _summary(layout) -> str:
-    from core.layout import HEADINGS
+    from core.sim.layout import HEADINGS
 
     goal = "goal fixed" if layout.goal is not None else "goal drawn"
     trap = "trap fixed" if layout.trap is not None else "trap drawn"
@@ -100,7 +100,7 @@ def _list() -> int:
     import sys
 
     from core.errors import InputError
-    from core.layout import load_layout
+    from core.sim.layout import load_layout
     from core.resources import layouts_dir
 
     folder = layouts_dir()
@@ -161,7 +161,7 @@ def _ruler(cols: int) -> str:
 
 
 def _show(name_or_path: str, ascii_only: bool) -> int:
-    from core.layout import HEADINGS
+    from core.sim.layout import HEADINGS
 
     layout = _load(name_or_path)
     fancy = not ascii_only and _can_encode(ARROWS + "".join(GLYPHS.values()))

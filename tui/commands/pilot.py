@@ -27,9 +27,9 @@ def run(args) -> int:
     import time
 
     from core.errors import InputError
-    from core.pilot import run_pilot, study_policy
+    from core.analysis.pilot import run_pilot, study_policy
     from core.resources import studies_dir
-    from core.study import StudyConfig, apply_study_overrides, load_study_config
+    from core.study.config import StudyConfig, apply_study_overrides, load_study_config
 
     if not 1 <= args.participants <= 999:
         raise InputError("--participants", f"must be 1-999, got {args.participants}")

@@ -22,8 +22,8 @@ def run(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from core import stats
-    from core.analysis import HYPOTHESES
+    from core.analysis import stats
+    from core.analysis.logs import HYPOTHESES
     from core.errors import InputError
 
     from .analyze import load_or_explain, print_skipped

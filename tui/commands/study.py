@@ -34,7 +34,7 @@ def register(sub) -> None:
 def parse_order(text: str) -> list[str]:
     """`robot,human` or `human,robot` as a list; InputError otherwise."""
     from core.errors import InputError
-    from core.study import CONDITIONS
+    from core.study.config import CONDITIONS
 
     order = [part.strip() for part in text.split(",") if part.strip()]
     if sorted(order) != sorted(CONDITIONS):
@@ -47,11 +47,11 @@ def build_app(args, **app_options):
     from pathlib import Path
 
     from core.errors import InputError
-    from core.layout import load_layout
-    from core.policyfile import cached_policy
+    from core.sim.layout import load_layout
+    from core.sim.policyfile import cached_policy
     from core.resources import load_named_layout, resolve_layout, studies_dir
-    from core.session import SessionLog, session_paths
-    from core.study import (apply_study_overrides, check_participant, condition_order, load_study_config,
+    from core.study.session import SessionLog, session_paths
+    from core.study.config import (apply_study_overrides, check_participant, condition_order, load_study_config,
                             study_config_from_dict)
 
     from ..study_app import StudyApp, policy_settings

@@ -25,8 +25,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from core.errors import InputError
     from core.files import check_writable
-    from core.layout import HEADINGS
-    from core.policyfile import save_policy, train_policy
+    from core.sim.layout import HEADINGS
+    from core.sim.policyfile import save_policy, train_policy
 
     if args.seed < 0:
         raise InputError("--seed", f"must be >= 0, got {args.seed}")

@@ -15,7 +15,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Label, RadioButton, RadioSet, Static, TextArea
 
-from core.surveys import AGE_RANGES, FINAL_QUESTIONS, GAMING, validate_final_survey
+from core.study.surveys import AGE_RANGES, FINAL_QUESTIONS, GAMING, validate_final_survey
 
 from ._buttons import MouseButton
 

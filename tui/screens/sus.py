@@ -21,7 +21,7 @@ from textual.screen import Screen
 from textual.widget import Widget
 from textual.widgets import Button, Footer, Label, Static
 
-from core.surveys import SUS_ANCHORS, SUS_ITEMS, sus_score
+from core.study.surveys import SUS_ANCHORS, SUS_ITEMS, sus_score
 
 from ._buttons import MouseButton
 

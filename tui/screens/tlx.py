@@ -20,7 +20,7 @@ from textual.validation import Integer
 from textual.widget import Widget
 from textual.widgets import Button, Footer, Input, Label, Static
 
-from core.surveys import TLX_QUESTIONS, TLX_SCALES, tlx_score
+from core.study.surveys import TLX_QUESTIONS, TLX_SCALES, tlx_score
 
 from ._buttons import MouseButton
 

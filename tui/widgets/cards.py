@@ -1,4 +1,4 @@
-"""The memory-matching board, drawn from `core.cards.CardGame`.
+"""The memory-matching board, drawn from `core.study.cards.CardGame`.
 
 Each card is a small widget: a mouse click flips it. The keyboard moves a
 cursor (`move_cursor`) and flips the card under it (`flip_cursor`); the keys

@@ -22,7 +22,7 @@ from textual.reactive import reactive
 from textual.strip import Strip
 from textual.widget import Widget
 
-from core.layout import HEADINGS
+from core.sim.layout import HEADINGS
 
 from .glyphs import (
     ACTION_LETTERS,

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from core.errors import InputError
 from .base import HUMAN, ROBOT, HandoverController, register
 
 METRIC_NAMES = ("count", "choice_difficulty", "gaussian_choice_difficulty", "hucb")

@@ -25,9 +25,9 @@ from typing import Callable
 
 import numpy as np
 
-from .config import Settings
-from .errors import InputError
-from .world import EnvSpec, World
+from core.sim.config import Settings
+from core.errors import InputError
+from core.sim.world import EnvSpec, World
 
 Progress = Callable[[int, int], None]
 """progress(done, total) callback; counts episodes over the batch."""

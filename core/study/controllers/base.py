@@ -13,7 +13,7 @@ import inspect
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
-from ..errors import InputError
+from core.errors import InputError
 
 ROBOT, HUMAN = "robot", "human"
 

@@ -15,8 +15,8 @@ from typing import Any
 
 import yaml
 
-from .errors import InputError
-from .files import read_text
+from core.errors import InputError
+from core.files import read_text
 
 # Upper bounds of the count settings: far beyond any sensible run, low enough
 # that a typo (an extra zero or three) is refused instead of exhausting memory
@@ -244,7 +244,7 @@ def apply_mapping(settings: Settings, data: Any, source: str | Path | None,
 
 def _config_lines(root: Any, path: Path) -> dict[str, int]:
     """File line of each section and setting; a key given twice is an error."""
-    from .layout import _key_nodes
+    from core.sim.layout import _key_nodes
 
     lines: dict[str, int] = {}
     sections = _key_nodes(root, str(path), duplicate="duplicate section {key!r} (first on line {first})")
@@ -258,7 +258,7 @@ def _config_lines(root: Any, path: Path) -> dict[str, int]:
 
 def load_config(path: str | Path, settings: Settings | None = None) -> Settings:
     """Read a YAML experiment file onto settings (defaults if None)."""
-    from .layout import _load_yaml  # one YAML reader, one set of messages
+    from core.sim.layout import _load_yaml  # one YAML reader, one set of messages
 
     settings = settings or Settings()
     path = Path(path)

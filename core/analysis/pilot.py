@@ -336,7 +336,7 @@ def simulate_round(
 # ---- surveys ------------------------------------------------------------
 
 def _tlx_value(x: float) -> float:
-    from .surveys import TLX_STEP
+    from core.study.surveys import TLX_STEP
 
     return float(min(100, max(0, TLX_STEP * round(x / TLX_STEP))))
 
@@ -373,7 +373,7 @@ def sus_answers(p: Participant, exp: Experience, rng: np.random.Generator) -> li
 
 def final_answers(by_condition: dict[str, tuple[dict, Experience]], rng: np.random.Generator) -> dict[str, Any]:
     """Forced choices from the two rounds as experienced, plus demographics."""
-    from .surveys import AGE_RANGES, GAMING
+    from core.study.surveys import AGE_RANGES, GAMING
 
     def pick(key) -> str:
         a, b = key("robot"), key("human")
@@ -419,10 +419,10 @@ class PilotResult:
 def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | Path | None,
                     durable: bool = False) -> PilotResult:
     """Participant k (1-based) of n through the protocol; writes its log when sessions_dir is given."""
-    from .cards import CardGame
-    from .controllers import make_controller
-    from .round import RoundEngine
-    from .study import condition_order
+    from core.study.cards import CardGame
+    from core.study.controllers import make_controller
+    from core.study.round import RoundEngine
+    from core.study.config import condition_order
 
     pid = participant_id(k, n)
     order = condition_order(pid, cfg.order)
@@ -431,7 +431,7 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
     world = policy.world()
     log = None
     if sessions_dir is not None:
-        from .session import SessionLog
+        from core.study.session import SessionLog
 
         log = SessionLog.create(sessions_dir, pid, cfg, policy.layout, policy.info(), order, pilot=True,
                                 durable=durable, sync_interval_s=0)
@@ -476,7 +476,7 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
     log.record_final_survey(final)
     path = log.close()
     # Fixed-epoch stamps make the record reproducible; written through the writer's own atomic path.
-    from .session import write_json_atomic
+    from core.study.session import write_json_atomic
 
     log.data["started_at"] = pilot_time(k, 0)
     log.data["finished_at"] = pilot_time(k, clock)
@@ -487,8 +487,8 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
 
 def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, clock) -> dict[str, Any]:
     """The same record as SessionLog writes, without files (benchmarks, quick checks)."""
-    from . import __version__
-    from .surveys import sus_record, tlx_record
+    from core import __version__
+    from core.study.surveys import sus_record, tlx_record
 
     out_rounds = []
     for index, condition, controller, stats, matches, events, tlx, sus in rounds:
@@ -517,9 +517,9 @@ def study_policy(cfg, progress=None, cache=None, source=None):
     """
     from dataclasses import replace
 
-    from .config import Settings
-    from .policyfile import cached_policy
-    from .resources import load_named_layout
+    from core.sim.config import Settings
+    from core.sim.policyfile import cached_policy
+    from core.resources import load_named_layout
 
     layout = load_named_layout(cfg.layout, source=source)
     base = Settings()
@@ -531,8 +531,8 @@ def run_pilot(n: int, policy, cfg, seed: int = 0, sessions_dir: str | Path | Non
               progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
     """n participants, one after the other; sessions_dir None keeps the records in memory."""
     if sessions_dir is not None:
-        from .errors import InputError
-        from .session import session_paths
+        from core.errors import InputError
+        from core.study.session import session_paths
 
         clash = [pid for pid in (participant_id(k, n) for k in range(1, n + 1))
                  if any(q.exists() for q in session_paths(sessions_dir, pid))]

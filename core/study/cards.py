@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import InputError
+from core.errors import InputError
 
 SYMBOLS = tuple("ABCDEFGHJKLMNPQRSTUVWXYZ23456789")
 """Card faces: letters and digits that read well in any terminal font (no I/O/0/1)."""

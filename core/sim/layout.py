@@ -9,8 +9,8 @@ from typing import Any
 
 import yaml
 
-from .errors import InputError
-from .files import read_text
+from core.errors import InputError
+from core.files import read_text
 
 HEADINGS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 """Headings clockwise from north; the index is the heading number."""

@@ -5,8 +5,8 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-from .errors import InputError
-from .files import write_output
+from core.errors import InputError
+from core.files import write_output
 
 FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
 """Figure formats by file suffix; a name without a suffix is written as PNG."""
@@ -30,7 +30,7 @@ def plot_fig5(results: dict, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .metrics import LABELS
+    from core.sim.metrics import LABELS
 
     names = ["count", "choice_difficulty", "gaussian_choice_difficulty", "hucb"]
     measures = [("tnr", "inaccurate -> handover (TNR)"), ("tpr", "accurate -> autonomous (TPR)"), ("f1", "F1")]

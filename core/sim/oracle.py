@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .world import EnvSpec, World
+from core.sim.world import EnvSpec, World
 
 UNREACHABLE = -1
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Sequence
 
-from .errors import InputError
+from core.errors import InputError
 
 
 class SurveyError(InputError, ValueError):

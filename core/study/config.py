@@ -16,9 +16,9 @@ from typing import Any
 
 import yaml
 
-from .errors import InputError
-from .files import read_text
-from .round import RoundConfig
+from core.errors import InputError
+from core.files import read_text
+from core.study.round import RoundConfig
 
 METRICS = ("count", "choice_difficulty", "gaussian_choice_difficulty", "hucb")
 CONDITIONS = ("robot", "human")
@@ -88,7 +88,7 @@ class StudyConfig:
             fail("handover_fraction", f"must be in (0, 1), got {self.handover_fraction!r}")
         if self.handover_threshold is not None and not math.isfinite(self.handover_threshold):
             fail("handover_threshold", "must be a finite number or null")
-        from .cards import MAX_PAIRS
+        from core.study.cards import MAX_PAIRS
 
         if not 2 <= self.card_pairs <= MAX_PAIRS:
             fail("card_pairs", f"must be 2..{MAX_PAIRS}, got {self.card_pairs!r}")
@@ -100,7 +100,7 @@ class StudyConfig:
             fail("episodes", f"must be >= 1, got {self.episodes!r}")
         if self.order not in ORDERS:
             fail("order", f"must be one of {', '.join(ORDERS)}, got {self.order!r}")
-        from .controllers import CONTROLLERS
+        from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:
             fail("practice_controller", f"unknown controller {self.practice_controller!r} (known: {', '.join(sorted(CONTROLLERS))})")
@@ -184,7 +184,7 @@ def study_config_from_dict(data: Any, source: str | Path | None = None, lines: d
 def _key_lines(root, source: str | Path) -> dict[str, int]:
     """File line of each top-level setting; a setting given twice is an error
     (YAML would silently keep the last one)."""
-    from .layout import _key_nodes
+    from core.sim.layout import _key_nodes
 
     nodes = _key_nodes(root, str(source), duplicate="setting {key!r} given twice (first on line {first})")
     return {k: line for k, (line, _) in nodes.items()}
@@ -192,7 +192,7 @@ def _key_lines(root, source: str | Path) -> dict[str, int]:
 
 def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfig:
     """Validate study-config YAML text, or raise InputError."""
-    from .layout import _load_yaml  # one YAML reader, one set of messages
+    from core.sim.layout import _load_yaml  # one YAML reader, one set of messages
 
     if "\x00" in text:
         raise InputError(source, "not a text file (binary data)")

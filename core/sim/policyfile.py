@@ -19,16 +19,16 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from .config import Settings, apply_mapping, settings_to_dict
-from .errors import InputError
-from .files import write_output
-from .evaluate import flag_unconfident
-from .layout import HEADINGS, Layout, layout_from_dict
-from .metrics import METRICS, compute_scores, greedy_actions
-from .oracle import evaluable_masks, rollout_accuracy, shortest_paths
-from .train import train_batch
-from .world import EnvSpec, World, draw_envs
+from core import __version__
+from core.sim.config import Settings, apply_mapping, settings_to_dict
+from core.errors import InputError
+from core.files import write_output
+from core.sim.evaluate import flag_unconfident
+from core.sim.layout import HEADINGS, Layout, layout_from_dict
+from core.sim.metrics import METRICS, compute_scores, greedy_actions
+from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
+from core.sim.train import train_batch
+from core.sim.world import EnvSpec, World, draw_envs
 
 POLICY_SCHEMA = 1
 _ARRAYS = ("q", "actions", "evaluable", "accurate", "optimal", "distance")

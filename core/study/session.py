@@ -27,11 +27,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from . import __version__
-from .errors import InputError
-from .files import read_text
-from .study import CONDITIONS, check_participant
-from .surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
+from core import __version__
+from core.errors import InputError
+from core.files import read_text
+from core.study.config import CONDITIONS, check_participant
+from core.study.surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
 SCHEMA = 1
 """Version of the session record; a reader refuses newer ones."""

@@ -8,13 +8,13 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from .config import Settings, settings_to_dict
-from .layout import Layout
-from .metrics import METRICS, compute_scores, greedy_actions
-from .oracle import evaluable_masks, rollout_accuracy, shortest_paths, terminal_cells
-from .train import train_batch, table_bytes
-from .world import EnvSpec, World, draw_envs
+from core import __version__
+from core.sim.config import Settings, settings_to_dict
+from core.sim.layout import Layout
+from core.sim.metrics import METRICS, compute_scores, greedy_actions
+from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths, terminal_cells
+from core.sim.train import train_batch, table_bytes
+from core.sim.world import EnvSpec, World, draw_envs
 
 RESULTS_SCHEMA = 1
 CHUNK_BYTES = 256 * 1024 * 1024  # training tables per batch; evaluation temporaries come on top

@@ -21,9 +21,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers.base import HUMAN, ROBOT, HandoverController
-from .errors import InputError
-from .world import ACTIONS, EnvSpec, World
+from core.study.controllers.base import HUMAN, ROBOT, HandoverController
+from core.errors import InputError
+from core.sim.world import ACTIONS, EnvSpec, World
 
 EPS = 1e-9  # clock comparisons: tick times are exact multiples, not sums
 

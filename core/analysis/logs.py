@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import InputError
-from .surveys import TLX_SCALES
+from core.errors import InputError
+from core.study.surveys import TLX_SCALES
 
 SCHEMA = 1
 """Report schema; also the session-log schema this module reads."""
@@ -231,7 +231,7 @@ def parse_session(data: Any, path: str | Path) -> SessionRecord:
           f"schema must be a whole number (this version reads schema {SCHEMA}), got {schema!r}")
     _need(schema == SCHEMA, path,
           f"session-log schema {schema!r} is not supported (this version reads schema {SCHEMA})")
-    from .session import validate_session  # the writer's own schema check, scores against answers included
+    from core.study.session import validate_session  # the writer's own schema check, scores against answers included
 
     try:
         validate_session(data, path)
@@ -407,7 +407,7 @@ def measure_values(table: list[dict[str, Any]], measure: str):
 
 def build_report(sessions: list[SessionRecord], files: list[str], pilot_included: bool) -> dict[str, Any]:
     """The report JSON of issue 4 (schema 1)."""
-    from . import stats
+    from core.analysis import stats
 
     table = build_table(sessions)
     hypotheses = {}
@@ -481,7 +481,7 @@ def write_report(report: dict[str, Any], path: str | Path, inputs: list[str | Pa
     Never replaces a session log: ``check_output_path`` first. File-system
     failures are an InputError naming the path.
     """
-    from .files import write_output
+    from core.files import write_output
 
     path = Path(path)
     check_output_path(path, inputs)

@@ -11,8 +11,8 @@ from typing import Callable
 
 import numpy as np
 
-from .config import Settings
-from .train import TrainedTables
+from core.sim.config import Settings
+from core.sim.train import TrainedTables
 
 MetricFn = Callable[[TrainedTables, Settings, np.random.Generator], np.ndarray]
 METRICS: dict[str, MetricFn] = {}

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import DCOL, DROW, Layout, reachable
+from core.sim.layout import DCOL, DROW, Layout, reachable
 
 ACTIONS = ("L", "R", "F")
 """Action letters; the index is the action number."""

@@ -15,8 +15,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .analysis import HYPOTHESES, measure_values
-from .files import write_output
+from core.analysis.logs import HYPOTHESES, measure_values
+from core.files import write_output
 
 FIGURES = {
     "fig6": ("Objective performance", (("targets_found", "Robot targets found"), ("matches", "Human matches made"))),
@@ -47,7 +47,7 @@ def _hypothesis_of(measure: str) -> str:
 def _panel(ax, report: dict[str, Any], measure: str, title: str) -> None:
     import numpy as np
 
-    from .stats import ci_mean
+    from core.analysis.stats import ci_mean
 
     robot, human, _, _ = measure_values(report["table"], measure)
     xs, tops = [0, 1], []
@@ -100,7 +100,7 @@ def check_figures_dir(out_dir: str | Path) -> Path:
     """Refuse, before anything is written, a --plots folder that cannot take the figures."""
     import os
 
-    from .errors import InputError
+    from core.errors import InputError
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -118,7 +118,7 @@ def check_figures_dir(out_dir: str | Path) -> Path:
 
 def write_figures(report: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """fig6.png and fig7.png in ``out_dir`` (created if needed)."""
-    from .errors import InputError
+    from core.errors import InputError
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
