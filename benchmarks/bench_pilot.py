@@ -26,7 +26,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    from core.analysis.pilot import run_pilot, study_policy
+    from core.analysis.pilot import run_pilot
+    from core.study.policy import study_policy
     from core.resources import studies_dir
     from core.study.config import load_study_config
 

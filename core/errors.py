@@ -3,6 +3,40 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+EXCERPT_CHARS = 60
+"""Longest quoted value in a message: a value from a file is shown, never dumped."""
+
+
+def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
+    """`value` as a short, printable piece of text for a message.
+
+    Strings are shown as their text, everything else as its repr; control
+    characters are escaped (so nothing from a file can move the cursor or
+    retitle a terminal) and the result is cut to `limit` characters.
+    """
+    text = value if isinstance(value, str) else repr(value)
+    if len(text) > 4 * limit:
+        text = text[: 4 * limit]  # escaping below is linear; never walk a huge value
+    out = []
+    for ch in text:
+        if ch.isprintable() or ch == " ":
+            out.append(ch)
+        elif ch in "\n\r\t":
+            out.append({"\n": "\\n", "\r": "\\r", "\t": "\\t"}[ch])
+        else:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+    text = "".join(out)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def shown(value: Any, limit: int = EXCERPT_CHARS) -> str:
+    """`value` quoted for a message: 'text' for strings, the repr otherwise; cut and escaped."""
+    if isinstance(value, str):
+        return "'" + excerpt(value, limit) + "'"
+    return excerpt(value, limit)
 
 
 class InputError(Exception):
@@ -19,7 +53,8 @@ class InputError(Exception):
         super().__init__(str(self))
 
     def __str__(self) -> str:
-        where = self.source or "<input>"
+        # A file name is text from outside too: a newline in it must not split the line.
+        where = excerpt(self.source, 400) if self.source else "<input>"
         if self.line is not None:
             where = f"{where}:{self.line}"
         return f"{where}: {self.message}"

@@ -107,6 +107,7 @@ def write_output(path: str | Path, data: bytes, kind: str) -> Path:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         tmp = None
+        _fsync_dir(path.parent)
     except OSError as exc:
         raise InputError(path, f"cannot write the {kind} ({exc.strerror or exc})") from None
     finally:
@@ -116,3 +117,41 @@ def write_output(path: str | Path, data: bytes, kind: str) -> Path:
             except OSError:
                 pass
     return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename durable: sync the folder that holds the new name."""
+    import os
+
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems cannot sync a directory; the rename still happened
+    finally:
+        os.close(fd)
+
+
+def json_default(obj):
+    """JSON encoder hook: numpy scalars and arrays become plain numbers and lists."""
+    for attr in ("item", "tolist"):
+        if hasattr(obj, attr):
+            return getattr(obj, attr)()
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def write_json(path: str | Path, data, kind: str, indent: int | None = None) -> Path:
+    """`data` as JSON through `write_output` (atomic), compact unless `indent` is given.
+
+    Compact by default on purpose: json's C encoder only runs without indent,
+    and a session record is rewritten after every round and survey.
+    """
+    import json
+
+    separators = None if indent else (",", ":")
+    text = json.dumps(data, indent=indent, separators=separators, allow_nan=False, default=json_default,
+                      ensure_ascii=False)
+    return write_output(path, (text + "\n").encode("utf-8"), kind)

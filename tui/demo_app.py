@@ -10,7 +10,6 @@ Tests pass ``autoplay=False`` and drive the clock themselves (`step`,
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -26,6 +25,7 @@ from core.study.controllers import make_controller
 from core.errors import InputError
 from core.sim.metrics import METRICS
 from core.study.round import RoundConfig, RoundEngine
+from core.sim.trigger import DEFAULT_FRACTION
 
 from .widgets.supervision import SupervisionView
 
@@ -55,7 +55,7 @@ class DemoApp(App):
         seed: int = 0,
         controller: str = "robot",
         metric: str = "hucb",
-        fraction: float = 0.15,
+        fraction: float = DEFAULT_FRACTION,
         rate_hz: float = 2.0,
         policy: Any = None,
         settings: Settings | None = None,
@@ -271,10 +271,3 @@ class DemoApp(App):
         self.fraction = new
         self.view.set_fraction(new)
         self._update_note()
-
-
-def settings_with_episodes(settings: Settings, episodes: int | None) -> Settings:
-    """Settings with another training episode count (`--episodes`)."""
-    if episodes is None:
-        return settings
-    return replace(settings, train=replace(settings.train, episodes=int(episodes)))

@@ -14,7 +14,7 @@ clock) and `autotick=False`, then call the round screen's `tick(t)`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -47,16 +47,6 @@ BELL_SPACING_S = 0.25
 # round replays the same spawns and deals as the interrupted one would have.
 STREAM_ENGINE, STREAM_CARDS = 1, 2
 PRACTICE_INDEX = 100
-
-
-def policy_settings(config: Any):
-    """The training settings of a study's policy (its episodes, defaults otherwise)."""
-    from core.sim.config import HandoverConfig, Settings, TrainConfig
-
-    return Settings(
-        train=replace(TrainConfig(), episodes=int(config.episodes)),
-        handover=HandoverConfig(fraction=float(config.handover_fraction)),
-    )
 
 
 def resume_hint(participant: str, sessions_dir: str | Path) -> str:

@@ -510,32 +510,19 @@ def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, cloc
     }
 
 
-def study_policy(cfg, progress=None, cache=None, source=None):
-    """The trained policy of a study config (cached per layout, seed and episodes).
-
-    source: the config file, named in the error if its layout is not found.
-    """
-    from dataclasses import replace
-
-    from core.sim.config import Settings
-    from core.sim.policyfile import cached_policy
-    from core.resources import load_named_layout
-
-    layout = load_named_layout(cfg.layout, source=source)
-    base = Settings()
-    settings = replace(base, train=replace(base.train, episodes=cfg.episodes))
-    return cached_policy(layout, cfg.seed, settings, progress=progress, cache=cache)
-
-
 def run_pilot(n: int, policy, cfg, seed: int = 0, sessions_dir: str | Path | None = None,
               progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
     """n participants, one after the other; sessions_dir None keeps the records in memory."""
     if sessions_dir is not None:
         from core.errors import InputError
-        from core.study.session import session_paths
+        from core.study.session import check_new_session
 
-        clash = [pid for pid in (participant_id(k, n) for k in range(1, n + 1))
-                 if any(q.exists() for q in session_paths(sessions_dir, pid))]
+        clash = []
+        for pid in (participant_id(k, n) for k in range(1, n + 1)):
+            try:
+                check_new_session(sessions_dir, pid)
+            except InputError:
+                clash.append(pid)
         # The same participant number at another id width (SIM01 of a 12-participant run, SIM001 of a
         # 100-participant one) is the same simulated person under the same seed: a silent duplicate.
         folder = Path(sessions_dir)

@@ -7,16 +7,14 @@ then ``--set section.key=value`` overrides; results record the full set
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from core.errors import InputError
-from core.files import read_text
+from core.errors import InputError, shown
+from core.settings import apply_mapping as _apply
+from core.settings import load_file, parse_overrides, to_dict
 
 # Upper bounds of the count settings: far beyond any sensible run, low enough
 # that a typo (an extra zero or three) is refused instead of exhausting memory
@@ -72,11 +70,15 @@ class GaussianConfig:
     """Standard-normal quantile of the upper value (1.2816 = 90th percentile)."""
 
 
+DEFAULT_FRACTION = 0.15
+"""The paper's flagged share of evaluable states (Section III-D): the default of every trigger."""
+
+
 @dataclass(frozen=True)
 class HandoverConfig:
     """The handover trigger (SPEC 5)."""
 
-    fraction: float = 0.15
+    fraction: float = DEFAULT_FRACTION
     """Share of evaluable states, least confident first, that trigger a handover."""
 
 
@@ -150,9 +152,9 @@ class Settings:
             if not ok:
                 section, name = key.split(".")
                 value = getattr(getattr(self, section), name)
-                shown = list(value) if isinstance(value, tuple) else value
+                value = list(value) if isinstance(value, tuple) else value
                 line = (lines or {}).get(key)
-                raise InputError(source, f"{key} {message}, got {shown!r}", line)
+                raise InputError(source, f"{key} {message}, got {shown(value)}", line)
         return self
 
     @property
@@ -166,120 +168,28 @@ SECTIONS = {f.name: f.type for f in fields(Settings)}
 
 def settings_to_dict(settings: Settings) -> dict[str, Any]:
     """Nested plain dict, JSON-ready (tuples become lists)."""
-    out = dataclasses.asdict(settings)
-    out["evaluate"]["sweep"] = list(settings.evaluate.sweep)
-    return out
-
-
-def _section_class(name: str):
-    return {f.name: type(getattr(Settings(), f.name)) for f in fields(Settings)}[name]
-
-
-def _coerce(source, key: str, value: Any, default: Any, line: int | None = None) -> Any:
-    """Convert a YAML/CLI value to the type of the default, or raise InputError."""
-    try:
-        if isinstance(default, bool):
-            if isinstance(value, bool):
-                return value
-            raise ValueError
-        if isinstance(default, int):
-            if isinstance(value, str):  # YAML 1.1 reads 1e3 as text
-                value = float(value) if not value.strip().lstrip("+-").isdigit() else int(value)
-            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError
-            return int(value)
-        if isinstance(default, float):
-            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-                raise ValueError
-            return float(value)
-        if isinstance(default, tuple):
-            if not isinstance(value, (list, tuple)):
-                raise ValueError
-            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
-                raise ValueError
-            return tuple(float(v) for v in value)
-        if isinstance(default, str):
-            if not isinstance(value, str):
-                raise ValueError
-            return value
-    except (TypeError, ValueError, OverflowError):
-        pass
-    else:
-        return value
-    expected = {bool: "true or false", int: "a whole number", float: "a number", str: "text",
-                tuple: "a list of numbers"}[type(default)]
-    raise InputError(source, f"{key}: expected {expected}, got {value!r}", line)
+    return to_dict(settings)
 
 
 def apply_mapping(settings: Settings, data: Any, source: str | Path | None,
                   lines: dict[str, int] | None = None) -> Settings:
-    """Apply a nested {section: {key: value}} mapping onto settings.
+    """Apply a nested {section: {key: value}} mapping onto settings (not validated).
 
     lines maps "section" and "section.key" to file lines (for messages).
     """
-    lines = lines or {}
-    if data is None:
-        return settings
-    if not isinstance(data, dict):
-        raise InputError(source, "an experiment config must be a mapping of sections "
-                         f"({', '.join(SECTIONS)}), got {type(data).__name__}")
-    for section, values in data.items():
-        line = lines.get(str(section))
-        if section not in SECTIONS:
-            raise InputError(source, f"unknown section {section!r} (known: {', '.join(SECTIONS)})", line)
-        if not isinstance(values, dict):
-            raise InputError(source, f"section {section!r} must be a mapping of settings, "
-                             f"got {'nothing' if values is None else repr(values)}", line)
-        current = getattr(settings, section)
-        known = {f.name for f in fields(current)}
-        changes = {}
-        for key, value in values.items():
-            kline = lines.get(f"{section}.{key}", line)
-            if key not in known:
-                raise InputError(source, f"unknown setting {section}.{key} (known: {', '.join(sorted(known))})", kline)
-            changes[key] = _coerce(source, f"{section}.{key}", value, getattr(current, key), kline)
-        settings = replace(settings, **{section: replace(current, **changes)})
-    return settings
-
-
-def _config_lines(root: Any, path: Path) -> dict[str, int]:
-    """File line of each section and setting; a key given twice is an error."""
-    from core.sim.layout import _key_nodes
-
-    lines: dict[str, int] = {}
-    sections = _key_nodes(root, str(path), duplicate="duplicate section {key!r} (first on line {first})")
-    for section, (line, node) in sections.items():
-        lines[section] = line
-        braced = section.replace("{", "{{").replace("}", "}}")
-        settings = _key_nodes(node, str(path), duplicate=f"duplicate setting {braced}.{{key}} (first on line {{first}})")
-        lines.update({f"{section}.{key}": kline for key, (kline, _) in settings.items()})
-    return lines
+    return _apply(settings, data, source, lines)
 
 
 def load_config(path: str | Path, settings: Settings | None = None) -> Settings:
     """Read a YAML experiment file onto settings (defaults if None)."""
-    from core.sim.layout import _load_yaml  # one YAML reader, one set of messages
-
-    settings = settings or Settings()
-    path = Path(path)
-    text = read_text(path, "experiment config", 1 << 20).removeprefix("\ufeff")
-    if "\x00" in text:
-        raise InputError(path, "not a text file (binary data)", text.count("\n", 0, text.index("\x00")) + 1)
-    root, data = _load_yaml(text, str(path))
-    lines = _config_lines(root, path)
-    return apply_mapping(settings, data, path, lines).validate(path, lines)
+    data, lines = load_file(path, "experiment config", depth=2)
+    return apply_mapping(settings or Settings(), data, Path(path), lines).validate(Path(path), lines)
 
 
-def apply_overrides(settings: Settings, overrides: list[str] | None) -> Settings:
-    """Apply `section.key=value` strings (values parsed as YAML scalars)."""
-    for item in overrides or []:
-        key, sep, raw = item.partition("=")
-        section, dot, name = key.strip().partition(".")
-        if not sep or not dot or not name:
-            raise InputError("--set", f"expected section.key=value, got {item!r}")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        settings = apply_mapping(settings, {section: {name: value}}, "--set")
-    return settings.validate("--set")
+def apply_overrides(settings: Settings, overrides: list[str] | None, taken: dict[str, str] | None = None) -> Settings:
+    """Apply `section.key=value` strings (values read as YAML scalars) and validate.
+
+    taken: settings other options already set ("evaluate.envs" -> "--envs"); setting one again is an error.
+    """
+    changes = parse_overrides(overrides, taken, depth=2)
+    return apply_mapping(settings, changes, "--set").validate("--set")

@@ -14,6 +14,7 @@ from core.sim.layout import Layout
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths, terminal_cells
 from core.sim.train import train_batch, table_bytes
+from core.sim.trigger import flag_unconfident
 from core.sim.world import EnvSpec, World, draw_envs
 
 RESULTS_SCHEMA = 1
@@ -35,23 +36,6 @@ PAPER = {
 
 Progress = Callable[[str, int, int], None]
 """progress(stage, done, total)."""
-
-
-def flag_unconfident(scores: np.ndarray, evaluable: np.ndarray, fraction: float) -> np.ndarray:
-    """The trigger: the ceil(fraction * n) evaluable states with the lowest scores.
-
-    Ties are broken by state index (lower index flagged first). Works on (S,)
-    or (E, S) arrays; non-evaluable states are never flagged.
-    """
-    scores = np.atleast_2d(scores)
-    evaluable = np.atleast_2d(evaluable)
-    out = np.zeros(scores.shape, dtype=bool)
-    for e in range(scores.shape[0]):
-        states = np.flatnonzero(evaluable[e])
-        k = math.ceil(fraction * len(states) - 1e-9)
-        order = np.argsort(scores[e, states], kind="stable")  # stable: ties by state index
-        out[e, states[order[:k]]] = True
-    return out
 
 
 def confusion(accurate: np.ndarray, flagged: np.ndarray, evaluable: np.ndarray) -> dict[str, np.ndarray]:

@@ -11,6 +11,8 @@ import yaml
 
 from core.errors import InputError
 from core.files import read_text
+from core import resources
+from core.yamlio import key_nodes, load_yaml
 
 HEADINGS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 """Headings clockwise from north; the index is the heading number."""
@@ -135,48 +137,6 @@ def _type_name(value: Any) -> str:
     return type(value).__name__
 
 
-def _load_yaml(text: str, src: str) -> tuple[Any, Any]:
-    """(root node, constructed data) of a single YAML document, or InputError."""
-    loader = None
-    try:
-        loader = yaml.SafeLoader(text)
-        node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
-    except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, max(exc.position, 0)) + 1
-        raise InputError(src, f"not a text file (control character U+{int(exc.character):04X})", line) from None
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        problem = exc.problem or exc.context or "syntax error"
-        if "'\\t'" in problem:
-            problem += "; YAML does not allow tabs for indentation"
-        raise InputError(src, f"not valid YAML ({problem})", None if mark is None else mark.line + 1) from None
-    except yaml.YAMLError as exc:
-        raise InputError(src, f"not valid YAML ({exc})") from None
-    except RecursionError:
-        raise InputError(src, "not valid YAML (nested too deeply)") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-    return node, data
-
-
-def _key_nodes(root: Any, src: str,
-               duplicate: str = "duplicate key {key!r} (first on line {first})") -> dict[str, tuple[int, Any]]:
-    """Line (1-based) of each top-level key and its value node; duplicate keys are an error,
-    worded by `duplicate` (a format string of `key` and `first`)."""
-    out: dict[str, tuple[int, Any]] = {}
-    if isinstance(root, yaml.MappingNode):
-        for k, v in root.value:
-            if not isinstance(k, yaml.ScalarNode):
-                continue
-            line = k.start_mark.line + 1
-            if k.value in out:
-                raise InputError(src, duplicate.format(key=k.value, first=out[k.value][0]), line)
-            out[k.value] = (line, v)
-    return out
-
-
 def _char_name(ch: str) -> str:
     names = {" ": "space", "\t": "tab", "\r": "carriage return"}
     return f"{ch!r} ({names[ch]})" if ch in names else repr(ch)
@@ -270,12 +230,12 @@ def _check_reachability(layout: Layout, src: str, grid_line) -> None:
             )
 
 
-def layout_from_dict(data: Any, source: str | Path = "<memory>", key_nodes: dict | None = None) -> Layout:
+def layout_from_dict(data: Any, source: str | Path = "<memory>", nodes: dict | None = None) -> Layout:
     """Validate a mapping (as in a YAML file, a session log or a policy file) into a Layout."""
     src = str(source)
     if not isinstance(data, dict):
         raise InputError(src, f"a layout must be a YAML mapping of name, start_heading and map, got {_type_name(data)}")
-    nodes = key_nodes or {}
+    nodes = nodes or {}
 
     def line_of(key: str) -> int | None:
         return nodes[key][0] if key in nodes else None
@@ -383,12 +343,56 @@ def parse_layout(text: str, source: str | Path = "<memory>") -> Layout:
         raise InputError(src, "not a text file (binary data)", text.count("\n", 0, text.index("\x00")) + 1)
     if not text.strip():
         raise InputError(src, "empty file: expected a layout mapping with name, start_heading and map")
-    root, data = _load_yaml(text, src)
+    root, data = load_yaml(text, src)
     if data is None:
         raise InputError(src, "no layout in the file (only comments or an empty document)")
-    return layout_from_dict(data, src, _key_nodes(root, src))
+    return layout_from_dict(data, src, key_nodes(root, src))
 
 
 def load_layout(path: str | Path) -> Layout:
     """Read and validate a layout file, or raise InputError naming it."""
     return parse_layout(read_text(path, "layout file", MAX_FILE_BYTES), Path(path))
+
+
+# --- shipped layouts by name ------------------------------------------------------------
+
+def resolve_layout(name_or_path: str | Path | None) -> Path:
+    """A path as given, or the name of a shipped layout (file stem or `name:`)."""
+    if name_or_path is None:
+        return resources.default_layout_path()
+    p = Path(name_or_path)
+    if (p.exists() and not p.is_dir()) or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+        return p
+    shipped = sorted(resources.layouts_dir().glob("*.yaml"))
+    for cand in shipped:
+        if cand.stem == str(name_or_path):
+            return cand
+    for cand in shipped:  # the layout's own `name:` works too (read as YAML: quoted names included)
+        try:
+            if load_layout(cand).name == str(name_or_path):
+                return cand
+        except InputError:  # a broken shipped file is reported by `handover layouts`, not here
+            continue
+    return p
+
+
+def _not_found_hint(name_or_path: str | Path) -> str:
+    p = Path(name_or_path)
+    if p.suffix or len(p.parts) > 1:
+        return "no such file"
+    names = ", ".join(q.stem for q in sorted(resources.layouts_dir().glob("*.yaml")))
+    return f"no such file or shipped layout (shipped: {names})"
+
+
+def load_named_layout(name_or_path: str | Path | None, source: str | Path | None = None):
+    """Load a layout given as a path or a shipped name (default: the paper's maze).
+
+    A miss is one InputError listing the shipped names; with `source` (the
+    config file that named the layout) the error names that file.
+    """
+    path = resolve_layout(name_or_path)
+    if not path.exists() and not path.is_symlink():
+        if source is None:
+            raise InputError(name_or_path, _not_found_hint(name_or_path))
+        raise InputError(source, f"layout {str(name_or_path)!r}: {_not_found_hint(name_or_path)}")
+    return load_layout(path)

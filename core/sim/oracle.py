@@ -1,4 +1,4 @@
-"""Ground truth on the true dynamics: accuracy of a policy and optimal play (SPEC 3).
+"""Ground truth on the true dynamics: accuracy of a policy and optimal play.
 
 Everything here is vectorised over a batch of environments sharing one layout.
 """
@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.sim.world import EnvSpec, World
+from core.sim.world import REWARD_GOAL, REWARD_STEP, REWARD_TRAP, EnvSpec, World
 
 UNREACHABLE = -1
 
@@ -87,7 +87,7 @@ def value_iteration(world: World, env: EnvSpec, gamma: float = 0.95, tol: float 
     cell_next = world.cell_of[world.next_state]
     hit_goal = cell_next == goal[0]
     hit_trap = cell_next == trap[0]
-    reward = np.where(hit_goal, 100.0, np.where(hit_trap, -100.0, -1.0))
+    reward = np.where(hit_goal, REWARD_GOAL, np.where(hit_trap, REWARD_TRAP, REWARD_STEP))
     terminal = hit_goal | hit_trap
     q = np.zeros((world.n_states, 3))
     for _ in range(10_000):

@@ -23,11 +23,11 @@ from core import __version__
 from core.sim.config import Settings, apply_mapping, settings_to_dict
 from core.errors import InputError
 from core.files import write_output
-from core.sim.evaluate import flag_unconfident
 from core.sim.layout import HEADINGS, Layout, layout_from_dict
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
 from core.sim.train import train_batch
+from core.sim.trigger import unconfident_states
 from core.sim.world import EnvSpec, World, draw_envs
 
 POLICY_SCHEMA = 1
@@ -70,11 +70,9 @@ class Policy:
             self._world.append(World(self.layout))
         return self._world[0]
 
-    def unconfident(self, metric: str, fraction: float) -> np.ndarray:
-        """(S,) states that trigger a handover under `metric` at `fraction` (SPEC 5)."""
-        if metric not in self.scores:
-            raise InputError("--metric", f"unknown metric {metric!r} (known: {', '.join(self.scores)})")
-        return flag_unconfident(np.nan_to_num(self.scores[metric], nan=np.inf), self.evaluable, fraction)[0]
+    def unconfident(self, metric: str, fraction: float | None = None, threshold: float | None = None) -> np.ndarray:
+        """(S,) states that trigger a handover under `metric` (`core.sim.trigger.unconfident_states`)."""
+        return unconfident_states(self.scores, self.evaluable, metric, fraction, threshold)
 
     @property
     def accuracy(self) -> float:

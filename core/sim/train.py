@@ -27,7 +27,7 @@ import numpy as np
 
 from core.sim.config import Settings
 from core.errors import InputError
-from core.sim.world import EnvSpec, World
+from core.sim.world import REWARD_GOAL, REWARD_STEP, REWARD_TRAP, EnvSpec, World
 
 Progress = Callable[[int, int], None]
 """progress(done, total) callback; counts episodes over the batch."""
@@ -154,9 +154,9 @@ def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, m
             c2 = cell_of[s2]
             done = True
             if c2 == goal:
-                target = 100.0
+                target = REWARD_GOAL
             elif c2 == trap:
-                target = -100.0
+                target = REWARD_TRAP
             else:
                 done = False
                 nq = q[s2, 0]
@@ -164,7 +164,7 @@ def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, m
                     nq = q[s2, 1]
                 if q[s2, 2] > nq:
                     nq = q[s2, 2]
-                target = -1.0 + gamma * nq
+                target = REWARD_STEP + gamma * nq
             new = q[s, a] + alpha * (target - q[s, a])
             q[s, a] = new
             # Welford's online mean and variance of the Q(s, a) stream.

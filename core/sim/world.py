@@ -1,9 +1,31 @@
-"""Grid dynamics as integer states and transition tables built once per layout.
+"""The world of the paper as a Markov decision process, with tables built once per layout.
 
-State ``s = (row * cols + col) * 8 + heading`` (SPEC 1). Actions are
-0=L (turn left 45 degrees), 1=R (turn right 45 degrees), 2=F (forward).
-The goal and the trap differ per environment; the table does not: terminals
-are applied by the caller from the environment's goal and trap cells.
+This is the one description of the MDP; the training kernel, the accuracy
+oracle, the round engine and the Gymnasium environment all run on it.
+
+* **States.** A pose (row, col, heading) on a free cell, encoded as the
+  integer ``s = (row * cols + col) * 8 + heading`` (`state_index`,
+  `pose_of`); headings clockwise ``0 = N, 1 = NE, ..., 7 = NW``; row 0 is
+  the top. A layout of R x C cells has ``R * C * 8`` states (480 on the
+  paper's 5 x 12 maze); states on obstacles exist in the numbering but are
+  never reached.
+* **Actions.** ``0 = L`` turn left 45 degrees, ``1 = R`` turn right 45
+  degrees, ``2 = F`` one cell forward along the heading (diagonals
+  included). Forward into the border or an obstacle leaves the robot where
+  it is; a diagonal step needs only its target cell free.
+* **Environments.** A layout may fix the goal (the tennis ball) and the
+  trap, or leave them to be drawn per environment (`draw_envs`): distinct
+  free cells, not the start, kept only where the goal is reachable from the
+  start without entering the trap.
+* **Rewards.** `REWARD_GOAL` (+100) for entering the goal cell,
+  `REWARD_TRAP` (-100) for entering the trap cell, `REWARD_STEP` (-1) for
+  every other action.
+* **Episode end.** Entering the goal or the trap ends the episode
+  (terminal); a cap on actions per episode (`train.max_steps` in training)
+  truncates it without making it terminal.
+* **Dynamics.** Deterministic: `World.next_state[s, a]`. The goal and the
+  trap differ per environment while the table does not: terminals are
+  applied from the environment's cells (`World.step`).
 """
 
 from __future__ import annotations
@@ -18,10 +40,30 @@ ACTIONS = ("L", "R", "F")
 """Action letters; the index is the action number."""
 L, R, F = 0, 1, 2
 N_HEADINGS = 8
+"""Headings per cell (45 degrees apart)."""
 
 REWARD_GOAL = 100.0
+"""Reward for entering the goal cell (ends the episode)."""
 REWARD_TRAP = -100.0
+"""Reward for entering the trap cell (ends the episode)."""
 REWARD_STEP = -1.0
+"""Reward for every other action."""
+
+
+def state_index(row: int, col: int, heading: int, cols: int) -> int:
+    """The integer state of a pose on a grid `cols` cells wide."""
+    return (row * cols + col) * N_HEADINGS + heading
+
+
+def pose_of(state: int, cols: int) -> tuple[int, int, int]:
+    """(row, col, heading) of a state on a grid `cols` cells wide."""
+    cell, heading = divmod(int(state), N_HEADINGS)
+    return cell // cols, cell % cols, heading
+
+
+def n_states(rows: int, cols: int) -> int:
+    """States of a rows x cols grid."""
+    return rows * cols * N_HEADINGS
 
 
 @dataclass(frozen=True)
@@ -41,7 +83,7 @@ class World:
         self.layout = layout
         self.rows, self.cols = layout.rows, layout.cols
         self.n_cells = self.rows * self.cols
-        self.n_states = self.n_cells * N_HEADINGS
+        self.n_states = n_states(self.rows, self.cols)
         s = np.arange(self.n_states)
         self.cell_of = (s // N_HEADINGS).astype(np.int64)
         """Cell index of every state."""
@@ -75,15 +117,14 @@ class World:
 
     def state(self, row: int, col: int, heading: int) -> int:
         """State index of a pose."""
-        return (row * self.cols + col) * N_HEADINGS + heading
+        return state_index(row, col, heading, self.cols)
 
     def pose(self, state: int) -> tuple[int, int, int]:
         """(row, col, heading) of a state."""
-        cell, heading = divmod(int(state), N_HEADINGS)
-        return cell // self.cols, cell % self.cols, heading
+        return pose_of(state, self.cols)
 
     def evaluable_mask(self, env: EnvSpec) -> np.ndarray:
-        """States on free cells that are neither goal nor trap (SPEC 3)."""
+        """States on free cells that are neither goal nor trap: where accuracy is judged and robots start."""
         cells = self.free.copy()
         cells[self.cell_index(env.goal)] = False
         if env.trap is not None:
@@ -108,7 +149,7 @@ def draw_envs(layout: Layout, n: int, rng: np.random.Generator, max_tries: int =
     """Draw n environments: the layout's fixed goal/trap, random ones otherwise.
 
     Goal, trap and start are distinct free cells, and a draw is kept only if
-    the goal can be reached from the start without entering the trap (SPEC 1).
+    the goal can be reached from the start without entering the trap.
     """
     free = [c for c in layout.free_cells if c != layout.start]
     envs: list[EnvSpec] = []

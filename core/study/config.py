@@ -7,25 +7,30 @@ paper's settings.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from core.errors import InputError
-from core.files import read_text
+from core.errors import InputError, shown
+from core.settings import apply_mapping, load_file, parse_overrides, to_dict
+from core.sim.config import MAX_EPISODES
+from core.sim.metrics import METRICS as METRIC_FUNCTIONS
+from core.sim.trigger import DEFAULT_FRACTION
 from core.study.round import RoundConfig
+from core.yamlio import load_yaml, mapping_lines
 
-METRICS = ("count", "choice_difficulty", "gaussian_choice_difficulty", "hucb")
+METRICS = tuple(METRIC_FUNCTIONS)
+"""Confidence metrics the robot-initiated condition can trigger on."""
 CONDITIONS = ("robot", "human")
 """`robot` = robot-initiated handover, `human` = human-initiated."""
 ORDERS = ("counterbalanced", "robot-first", "human-first")
 PARTICIPANT_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
 MAX_FILE_BYTES = 1 << 20
+MAX_SECONDS = {"round_s": 4 * 3600.0, "practice_s": 4 * 3600.0, "trap_penalty_s": 600.0,
+               "alarm_interval_s": 600.0, "card_flip_back_s": 60.0}
+"""Upper bounds of the timing settings: far beyond a real session, low enough that a typo is refused."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +53,7 @@ class StudyConfig:
     """Ring an unanswered alarm again this often; 0 = ring once."""
     metric: str = "hucb"
     """Confidence metric of the robot-initiated condition."""
-    handover_fraction: float = 0.15
+    handover_fraction: float = DEFAULT_FRACTION
     """Share of evaluable states, least confident first, where the robot asks for help."""
     handover_threshold: float | None = None
     """Explicit oriented-score threshold instead of the fraction (null = use the fraction)."""
@@ -73,37 +78,38 @@ class StudyConfig:
             raise InputError(source or "study config", f"{key}: {message}", lines.get(key))
 
         for key in ("round_s", "practice_s", "trap_penalty_s", "alarm_interval_s", "card_flip_back_s"):
-            v = getattr(self, key)
-            if not math.isfinite(v) or v < 0:
-                fail(key, f"must be a number >= 0, got {v!r}")
+            v, top = getattr(self, key), MAX_SECONDS[key]
+            if not math.isfinite(v) or not 0 <= v <= top:
+                fail(key, f"must be a number of seconds in [0, {top:g}], got {shown(v)}")
         if self.round_s <= 0:
             fail("round_s", "must be > 0")
         if not (math.isfinite(self.action_rate_hz) and 0 < self.action_rate_hz <= 50):
-            fail("action_rate_hz", f"must be in (0, 50], got {self.action_rate_hz!r}")
+            fail("action_rate_hz", f"must be in (0, 50], got {shown(self.action_rate_hz)}")
         if not 0 <= self.alarm_beeps <= 10:
-            fail("alarm_beeps", f"must be 0..10, got {self.alarm_beeps!r}")
+            fail("alarm_beeps", f"must be 0..10, got {shown(self.alarm_beeps)}")
         if self.metric not in METRICS:
-            fail("metric", f"unknown metric {self.metric!r} (known: {', '.join(METRICS)})")
+            fail("metric", f"unknown metric {shown(self.metric)} (known: {', '.join(METRICS)})")
         if not 0.0 < self.handover_fraction < 1.0:
-            fail("handover_fraction", f"must be in (0, 1), got {self.handover_fraction!r}")
+            fail("handover_fraction", f"must be in (0, 1), got {shown(self.handover_fraction)}")
         if self.handover_threshold is not None and not math.isfinite(self.handover_threshold):
             fail("handover_threshold", "must be a finite number or null")
         from core.study.cards import MAX_PAIRS
 
         if not 2 <= self.card_pairs <= MAX_PAIRS:
-            fail("card_pairs", f"must be 2..{MAX_PAIRS}, got {self.card_pairs!r}")
+            fail("card_pairs", f"must be 2..{MAX_PAIRS}, got {shown(self.card_pairs)}")
         if not self.layout.strip():
             fail("layout", "must name a layout")
         if self.seed < 0:
-            fail("seed", f"must be >= 0, got {self.seed!r}")
-        if self.episodes < 1:
-            fail("episodes", f"must be >= 1, got {self.episodes!r}")
+            fail("seed", f"must be >= 0, got {shown(self.seed)}")
+        if not 1 <= self.episodes <= MAX_EPISODES:
+            fail("episodes", f"must be in [1, {MAX_EPISODES:,}], got {shown(self.episodes)}")
         if self.order not in ORDERS:
-            fail("order", f"must be one of {', '.join(ORDERS)}, got {self.order!r}")
+            fail("order", f"must be one of {', '.join(ORDERS)}, got {shown(self.order)}")
         from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:
-            fail("practice_controller", f"unknown controller {self.practice_controller!r} (known: {', '.join(sorted(CONTROLLERS))})")
+            fail("practice_controller", f"unknown controller {shown(self.practice_controller)} "
+                 f"(known: {', '.join(sorted(CONTROLLERS))})")
         return self
 
     def round_config(self, practice: bool = False) -> RoundConfig:
@@ -126,78 +132,25 @@ class StudyConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (the session log's `config`)."""
-        return dataclasses.asdict(self)
+        return to_dict(self)
 
 
 FIELDS = {f.name: f for f in fields(StudyConfig)}
-_DEFAULTS = StudyConfig()
-
-
-def _coerce(key: str, value: Any) -> Any:
-    """Value converted to the field's type; ValueError with the expectation."""
-    default = getattr(_DEFAULTS, key)
-    if key == "handover_threshold":
-        if value is None:
-            return None
-        default = 0.0
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-        raise ValueError("expected true or false")
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-            isinstance(value, float) and not value.is_integer()
-        ):
-            raise ValueError("expected a whole number")
-        return int(value)
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError("expected a number")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ValueError("expected text")
-        return value
-    raise ValueError("unsupported setting")  # pragma: no cover
 
 
 def study_config_from_dict(data: Any, source: str | Path | None = None, lines: dict[str, int] | None = None,
                            base: StudyConfig | None = None) -> StudyConfig:
     """Validate a mapping of settings onto `base` (defaults if None)."""
-    lines = lines or {}
     src = source or "study config"
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
+    if data is not None and not isinstance(data, dict):
         raise InputError(src, f"a study config must be a YAML mapping of settings, got {type(data).__name__}")
-    changes = {}
-    for key, value in data.items():
-        if key not in FIELDS:
-            raise InputError(src, f"unknown setting {key!r} (known: {', '.join(FIELDS)})", lines.get(str(key)))
-        try:
-            changes[key] = _coerce(key, value)
-        except ValueError as exc:
-            raise InputError(src, f"{key}: {exc}, got {value!r}", lines.get(key)) from None
-    return replace(base or StudyConfig(), **changes).validate(src, lines)
-
-
-def _key_lines(root, source: str | Path) -> dict[str, int]:
-    """File line of each top-level setting; a setting given twice is an error
-    (YAML would silently keep the last one)."""
-    from core.sim.layout import _key_nodes
-
-    nodes = _key_nodes(root, str(source), duplicate="setting {key!r} given twice (first on line {first})")
-    return {k: line for k, (line, _) in nodes.items()}
+    return apply_mapping(base or StudyConfig(), data, src, lines).validate(src, lines)
 
 
 def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfig:
     """Validate study-config YAML text, or raise InputError."""
-    from core.sim.layout import _load_yaml  # one YAML reader, one set of messages
-
-    if "\x00" in text:
-        raise InputError(source, "not a text file (binary data)")
-    root, data = _load_yaml(text, str(source))
-    return study_config_from_dict(data, source, _key_lines(root, source))
+    root, data = load_yaml(text, source)
+    return study_config_from_dict(data, source, mapping_lines(root, source, depth=1))
 
 
 def load_study_config(path: str | Path) -> StudyConfig:
@@ -206,8 +159,8 @@ def load_study_config(path: str | Path) -> StudyConfig:
     A relative `layout:` path is resolved against the config file's folder.
     """
     path = Path(path)
-    text = read_text(path, "study config", MAX_FILE_BYTES)
-    cfg = parse_study_config(text, path)
+    data, lines = load_file(path, "study config", depth=1, max_bytes=MAX_FILE_BYTES)
+    cfg = study_config_from_dict(data, path, lines)
     lay = Path(cfg.layout)
     if (lay.suffix in (".yaml", ".yml") or len(lay.parts) > 1) and not lay.is_absolute():
         cfg = replace(cfg, layout=str(path.parent / lay))
@@ -215,22 +168,13 @@ def load_study_config(path: str | Path) -> StudyConfig:
 
 
 def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> StudyConfig:
-    """Apply `key=value` strings (values parsed as YAML scalars), e.g. `round_s=10`."""
-    for item in overrides or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise InputError("--set", f"expected key=value, got {item!r}")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        cfg = study_config_from_dict({key.strip(): value}, "--set", base=cfg)
-    return cfg
+    """Apply `key=value` strings (values read as YAML scalars), e.g. `round_s=10`; a key given twice is an error."""
+    return study_config_from_dict(parse_overrides(overrides, depth=1), "--set", base=cfg)
 
 
 def check_participant(participant: str, flag: str = "--participant") -> str:
     """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
-    if not isinstance(participant, str) or not PARTICIPANT_RE.match(participant):
+    if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):
         raise InputError(
             flag,
             f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",

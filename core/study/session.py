@@ -29,7 +29,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from core import __version__
 from core.errors import InputError
-from core.files import read_text
+from core.files import json_default, read_text, write_json
 from core.study.config import CONDITIONS, check_participant
 from core.study.surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
@@ -52,16 +52,8 @@ def now_iso() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-def _json_default(obj: Any) -> Any:
-    # numpy scalars and arrays sneak into events; store them as plain numbers.
-    for attr in ("item", "tolist"):
-        if hasattr(obj, attr):
-            return getattr(obj, attr)()
-    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
-
-
 def _dumps(obj: Any) -> str:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default, ensure_ascii=False)
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=json_default, ensure_ascii=False)
 
 
 def session_paths(sessions_dir: str | Path, participant: str) -> tuple[Path, Path]:
@@ -71,33 +63,29 @@ def session_paths(sessions_dir: str | Path, participant: str) -> tuple[Path, Pat
     return d / f"{participant}.jsonl", d / f"{participant}.json"
 
 
+def check_new_session(sessions_dir: str | Path, participant: str) -> None:
+    """InputError unless `participant` can start a new session in the folder.
+
+    Refused: a journal or a record of that id, and one of an id that differs
+    only in case (p07 next to P07 is the same person typed twice, and the
+    same file on a case-insensitive file system).
+    """
+    journal, record = session_paths(sessions_dir, participant)
+    for existing in (journal, record):
+        if existing.exists() or existing.is_symlink():
+            raise InputError(existing, f"session {participant} already exists; continue it with --resume {participant}")
+    folder = Path(sessions_dir)
+    if folder.is_dir():
+        for existing in sorted(folder.iterdir()):
+            if existing.suffix in (".json", ".jsonl") and existing.stem != participant \
+                    and existing.stem.lower() == participant.lower():
+                raise InputError(existing, f"session {existing.stem} already exists and differs from {participant} "
+                                           f"only in case; continue it with --resume {existing.stem} or pick another id")
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to path so that a reader sees the old file or the new one, never half."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        # Compact on purpose: json's C encoder only runs without indent, and the
-        # record is rewritten after every round and survey (pretty-print it with
-        # `python -m json.tool`).
-        fh.write(json.dumps(data, separators=(",", ":"), allow_nan=False, default=_json_default,
-                            ensure_ascii=False))
-        fh.write("\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass  # some filesystems cannot sync a directory; the rename still happened
-    finally:
-        os.close(fd)
+    """Write a session record so that a reader sees the old file or the new one, never half."""
+    write_json(path, data, "session record")
 
 
 # ---- journal reading ----------------------------------------------------
@@ -271,9 +259,7 @@ class SessionLog:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(folder, f"cannot create the sessions folder ({exc.strerror or exc})") from None
-        for existing in (journal, record):
-            if existing.exists():
-                raise InputError(existing, f"session {participant} already exists; use --resume {participant} or another id")
+        check_new_session(folder, participant)
         data = _empty_record()
         data.update(
             schema=SCHEMA,

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from core.errors import InputError
 from core.sim.layout import HEADINGS, MAX_FILE_BYTES, Layout, layout_from_dict, load_layout, parse_layout, reachable
-from core.resources import default_layout_path, layouts_dir, resolve_layout
+from core.resources import default_layout_path, layouts_dir
+from core.sim.layout import load_named_layout, resolve_layout
 
 SPEC_EXAMPLE_MAP = """\
 ............
@@ -498,6 +499,6 @@ def test_a_shipped_layout_is_found_by_its_quoted_name(tmp_path, monkeypatch):
     (tmp_path / "broken.yaml").write_text("not: [a layout\n")
     monkeypatch.setattr(res, "layouts_dir", lambda: tmp_path)
     assert resolve_layout("my-maze") == tmp_path / "mine.yaml"
-    assert res.load_named_layout("my-maze").name == "my-maze"
+    assert load_named_layout("my-maze").name == "my-maze"
     with pytest.raises(InputError, match="no such file or shipped layout"):
-        res.load_named_layout("other")
+        load_named_layout("other")

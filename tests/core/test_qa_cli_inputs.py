@@ -39,7 +39,7 @@ def _no_run(monkeypatch):
 def test_config_duplicate_setting_is_refused_with_its_line(tmp_path, capsys):
     cfg = tmp_path / "dup.yaml"
     cfg.write_text("train:\n  alpha: 0.1\n  alpha: 0.2\n")
-    err = _one_line_exit_2(capsys, ["evaluate", "--config", str(cfg)], f"{cfg}:3:", "duplicate setting train.alpha")
+    err = _one_line_exit_2(capsys, ["evaluate", "--config", str(cfg)], f"{cfg}:3:", "duplicate setting 'train.alpha'")
     assert "line 2" in err
 
 

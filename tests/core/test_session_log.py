@@ -136,7 +136,7 @@ def test_record_write_is_atomic(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(session_mod.os, "replace", broken_replace)
-    with pytest.raises(OSError):
+    with pytest.raises(InputError, match="cannot write the session record"):
         log.record_surveys(0, TLX, SUS)
     assert log.json_path.read_text() == good  # the old record, whole
     json.loads(good)

@@ -84,7 +84,7 @@ def test_study_config_with_a_setting_twice_is_one_line_error(tmp_path, capsys, m
     sessions = tmp_path / "sessions"
     assert main(["study", "--participant", "P11", "--config", str(cfg), "--sessions-dir", str(sessions)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"handover: error: {cfg}:3: setting 'round_s' given twice (first on line 1)"]
+    assert err == [f"handover: error: {cfg}:3: duplicate setting 'round_s' (first on line 1)"]
     assert not sessions.exists()
 
 

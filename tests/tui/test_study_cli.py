@@ -145,7 +145,8 @@ def test_a_missing_layout_names_the_study_config(tmp_path, capsys):
 
 
 def test_a_folder_named_like_a_shipped_layout_does_not_shadow_it(tmp_path, monkeypatch):
-    from core.resources import layouts_dir, resolve_layout
+    from core.resources import layouts_dir
+    from core.sim.layout import resolve_layout
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "default").mkdir()

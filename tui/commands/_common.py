@@ -13,9 +13,10 @@ if TYPE_CHECKING:  # the real imports stay inside the functions: --help must be 
 
 def add_settings_args(p: argparse.ArgumentParser) -> None:
     """--config FILE and repeated --set section.key=value."""
-    p.add_argument("--config", metavar="FILE", help="YAML experiment file of settings (sections as in SPEC 9)")
+    p.add_argument("--config", metavar="FILE",
+                   help="YAML experiment file of settings (sections train, hucb, gaussian, handover, evaluate)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one setting, e.g. --set hucb.score=absolute (repeatable)")
+                   help="override one setting, e.g. --set hucb.score=absolute (repeatable; each setting once)")
 
 
 def add_layout_arg(p: argparse.ArgumentParser) -> None:
@@ -23,25 +24,29 @@ def add_layout_arg(p: argparse.ArgumentParser) -> None:
                    help="layout YAML file, or the name of a shipped layout (default: the paper's 5x12 maze)")
 
 
-def settings_from_args(args, **direct) -> "Settings":
-    """Defaults, then --config, then explicit options (direct), then --set."""
+def settings_from_args(args, **direct: tuple[str, object]) -> "Settings":
+    """Defaults, then --config, then explicit options, then --set; validated.
+
+    direct maps a setting to (its option, the value given or None), e.g.
+    ``**{"evaluate.envs": ("--envs", args.envs)}``. A setting given twice, by
+    an option and by --set or by --set twice, is an error.
+    """
     from core.sim.config import Settings, apply_mapping, apply_overrides, load_config
+    from core.settings import nested
 
     settings = Settings()
     if getattr(args, "config", None):
         settings = load_config(args.config, settings)
-    nested: dict[str, dict] = {}
-    for key, value in direct.items():
-        if value is not None:
-            section, name = key.split(".")
-            nested.setdefault(section, {})[name] = value
-    settings = apply_mapping(settings, nested, "command line").validate("command line")
-    return apply_overrides(settings, getattr(args, "overrides", None))
+    given = {key: value for key, (flag, value) in direct.items() if value is not None}
+    taken = {key: direct[key][0] for key in given}
+    for key, value in given.items():
+        settings = apply_mapping(settings, nested({key: value}), direct[key][0]).validate(direct[key][0])
+    return apply_overrides(settings, getattr(args, "overrides", None), taken)
 
 
 def layout_from_args(args) -> "Layout":
     """--layout as a file or a shipped name (default: the paper's maze); a miss lists the shipped names."""
-    from core.resources import load_named_layout
+    from core.sim.layout import load_named_layout
 
     return load_named_layout(getattr(args, "layout", None))
 

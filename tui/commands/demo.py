@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from ._common import add_settings_args, settings_from_args
+
 CONTROLLER_CHOICES = ("robot", "human", "autonomous", "teleop")
 
 
 def register(sub) -> None:
+    from core.sim.config import DEFAULT_FRACTION  # light: dataclasses only
+
     p = sub.add_parser(
         "demo",
         help="run the robot live with its confidence heatmaps and the card game",
@@ -17,13 +21,13 @@ def register(sub) -> None:
     p.add_argument("--layout", default=None, metavar="FILE|NAME", help="layout YAML file or shipped layout name (default: the paper's 5x12 maze)")
     p.add_argument("--controller", default="robot", metavar="NAME", help="handover controller: robot (default), human, autonomous, teleop")
     p.add_argument("--metric", default="hucb", metavar="NAME", help="confidence metric: count, choice_difficulty, gaussian_choice_difficulty, hucb (default)")
-    p.add_argument("--fraction", type=float, default=0.15, metavar="P", help="share of states flagged unconfident (default 0.15)")
+    p.add_argument("--fraction", type=float, default=DEFAULT_FRACTION, metavar="P",
+                   help=f"share of states flagged unconfident (default {DEFAULT_FRACTION:g})")
     p.add_argument("--policy", default=None, metavar="FILE", help="load this policy .npz instead of training")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the environment, training, spawns and cards (default 0)")
     p.add_argument("--episodes", type=int, default=None, metavar="N", help="training episodes (default 9000)")
     p.add_argument("--rate", type=float, default=2.0, metavar="HZ", help="robot actions per second (default 2)")
-    p.add_argument("--config", default=None, metavar="FILE", help="experiment settings YAML (train/hucb/... sections)")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override one setting")
+    add_settings_args(p)
     p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
     p.set_defaults(run=run)
 
@@ -32,10 +36,9 @@ def run(args) -> int:
     import math
     import os
 
-    from core.sim.config import Settings, apply_overrides, load_config
     from core.errors import InputError
     from core.sim.metrics import METRICS
-    from core.resources import load_named_layout
+    from core.sim.layout import load_named_layout
 
     if args.controller not in CONTROLLER_CHOICES:
         from core.study.controllers import CONTROLLERS
@@ -53,12 +56,7 @@ def run(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise InputError("--episodes", f"must be >= 1, got {args.episodes}")
 
-    settings = load_config(args.config) if args.config else Settings()
-    settings = apply_overrides(settings, args.set)
-    if args.episodes is not None:
-        from tui.demo_app import settings_with_episodes
-
-        settings = settings_with_episodes(settings, args.episodes).validate("--episodes")
+    settings = settings_from_args(args, **{"train.episodes": ("--episodes", args.episodes)})
 
     layout = load_named_layout(args.layout) if (args.layout or not args.policy) else None
     policy = None

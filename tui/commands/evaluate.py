@@ -33,8 +33,9 @@ def run(args) -> int:
     from core.files import check_writable
     from core.sim.figures import figure_format
 
-    settings = settings_from_args(args, **{"evaluate.envs": args.envs, "train.episodes": args.episodes,
-                                           "evaluate.seed": args.seed})
+    settings = settings_from_args(args, **{"evaluate.envs": ("--envs", args.envs),
+                                           "train.episodes": ("--episodes", args.episodes),
+                                           "evaluate.seed": ("--seed", args.seed)})
     layout = layout_from_args(args)
     # Every output is checked before the run, not after minutes of training.
     if args.out is not None:

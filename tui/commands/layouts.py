@@ -60,20 +60,21 @@ def run(args) -> int:
 
 
 def _load(name_or_path: str):
-    from core.resources import load_named_layout
+    from core.sim.layout import load_named_layout
 
     return load_named_layout(name_or_path)
 
 
 def _summary(layout) -> str:
     from core.sim.layout import HEADINGS
+    from core.sim.world import n_states
 
     goal = "goal fixed" if layout.goal is not None else "goal drawn"
     trap = "trap fixed" if layout.trap is not None else "trap drawn"
     n_free = len(layout.free_cells)
     return (
         f"{layout.name}, {layout.rows} x {layout.cols}, start heading {HEADINGS[layout.start_heading]}, "
-        f"{goal}, {trap}, {n_free} free cells, {layout.rows * layout.cols * 8} states"
+        f"{goal}, {trap}, {n_free} free cells, {n_states(layout.rows, layout.cols)} states"
     )
 
 

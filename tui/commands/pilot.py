@@ -27,7 +27,8 @@ def run(args) -> int:
     import time
 
     from core.errors import InputError
-    from core.analysis.pilot import run_pilot, study_policy
+    from core.analysis.pilot import run_pilot
+    from core.study.policy import study_policy
     from core.resources import studies_dir
     from core.study.config import StudyConfig, apply_study_overrides, load_study_config
 

@@ -47,14 +47,14 @@ def build_app(args, **app_options):
     from pathlib import Path
 
     from core.errors import InputError
-    from core.sim.layout import load_layout
-    from core.sim.policyfile import cached_policy
-    from core.resources import load_named_layout, resolve_layout, studies_dir
-    from core.study.session import SessionLog, session_paths
+    from core.resources import studies_dir
+    from core.sim.layout import load_layout, load_named_layout, resolve_layout
     from core.study.config import (apply_study_overrides, check_participant, condition_order, load_study_config,
-                            study_config_from_dict)
+                                   study_config_from_dict)
+    from core.study.policy import study_policy
+    from core.study.session import SessionLog, check_new_session
 
-    from ..study_app import StudyApp, policy_settings
+    from ..study_app import StudyApp
 
     sessions = Path(args.sessions_dir)
     log = None
@@ -82,17 +82,7 @@ def build_app(args, **app_options):
         if not args.participant:
             raise InputError("--participant", "give the participant id (e.g. --participant P07), or --resume ID")
         participant = check_participant(args.participant)
-        for existing in session_paths(sessions, participant):
-            if existing.exists():
-                raise InputError(existing, f"session {participant} already exists; continue it with --resume {participant}")
-        # p07 next to P07 is the same person typed twice (and the same file on
-        # case-insensitive file systems): refuse rather than start a second log.
-        if sessions.is_dir():
-            for existing in sorted(sessions.iterdir()):
-                if existing.suffix in (".json", ".jsonl") and existing.stem != participant \
-                        and existing.stem.lower() == participant.lower():
-                    raise InputError(existing, f"session {existing.stem} already exists and differs from {participant} "
-                                               f"only in case; continue it with --resume {existing.stem} or pick another id")
+        check_new_session(sessions, participant)
         config_path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
         config = apply_study_overrides(load_study_config(config_path), args.overrides)
         layout = load_named_layout(config.layout, source=config_path)
@@ -103,10 +93,8 @@ def build_app(args, **app_options):
             order_source = f"counterbalanced from {participant}" if config.order == "counterbalanced" else config.order
         pilot = bool(args.pilot)
 
-    settings = policy_settings(config)
-
     def load_policy(progress):
-        return cached_policy(layout, config.seed, settings, progress=progress)
+        return study_policy(config, progress, layout=layout)
 
     return StudyApp(
         config=config,

@@ -30,7 +30,7 @@ def run(args) -> int:
 
     if args.seed < 0:
         raise InputError("--seed", f"must be >= 0, got {args.seed}")
-    settings = settings_from_args(args, **{"train.episodes": args.episodes})
+    settings = settings_from_args(args, **{"train.episodes": ("--episodes", args.episodes)})
     layout = layout_from_args(args)
     out = check_writable(args.out, "policy file", "--out")
     with progress_bar("training", not args.quiet) as update:

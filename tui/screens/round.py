@@ -20,6 +20,7 @@ from textual.timer import Timer
 from textual.widgets import Footer, Static
 
 from ..widgets import SupervisionView
+from core.sim.trigger import DEFAULT_FRACTION
 
 TICK_HZ = 10.0
 """Clock updates per second while a round runs (the robot acts at its own rate)."""
@@ -60,7 +61,7 @@ class RoundScreen(Screen[RoundResult]):
         clock: Callable[[], float],
         autotick: bool = True,
         metric: str = "hucb",
-        fraction: float = 0.15,
+        fraction: float = DEFAULT_FRACTION,
         show_heatmap: bool = True,
         mono: bool = False,
         **kwargs,

@@ -23,6 +23,8 @@ from textual.strip import Strip
 from textual.widget import Widget
 
 from core.sim.layout import HEADINGS
+from core.sim.trigger import DEFAULT_FRACTION
+from core.sim.world import N_HEADINGS, pose_of
 
 from .glyphs import (
     ACTION_LETTERS,
@@ -41,7 +43,8 @@ from .glyphs import (
 
 CELL_W = 2
 LEGEND_LINES = 3
-N_MAPS = 8
+N_MAPS = N_HEADINGS
+"""One map per heading."""
 FLAGGED = -1
 """Level of a flagged (unconfident) state."""
 BLOCKED = -2
@@ -80,7 +83,7 @@ class HeatmapView(Widget):
 
     metric: reactive[str] = reactive("hucb")
     """Confidence metric shown (a key of `policy.scores`)."""
-    fraction: reactive[float] = reactive(0.15)
+    fraction: reactive[float] = reactive(DEFAULT_FRACTION)
     """Share of evaluable states flagged as unconfident."""
     robot_state: reactive[int | None] = reactive(None, repaint=False)
     """The robot's state, marked on the map of its heading (None: not shown)."""
@@ -91,7 +94,7 @@ class HeatmapView(Widget):
         self,
         policy: Any,
         metric: str = "hucb",
-        fraction: float = 0.15,
+        fraction: float = DEFAULT_FRACTION,
         mono: bool = False,
         *,
         name: str | None = None,
@@ -176,8 +179,7 @@ class HeatmapView(Widget):
         """Content region of a state's cell, or None."""
         if state is None or state < 0:
             return None
-        cell, h = divmod(int(state), N_MAPS)
-        r, c = divmod(cell, self._cols)
+        r, c, h = pose_of(state, self._cols)
         per_row = self.maps_per_row()
         block, j = divmod(h, per_row)
         return Region(j * (self.map_width + 1) + c * CELL_W, block * (self._rows + 1) + 1 + r, CELL_W, 1)

@@ -28,6 +28,7 @@ from .cards import CardBoard
 from .grid import HEADER_MIN_WIDTH, GridView
 from .heatmap import HeatmapView
 from .status import StatusBar, StatusInfo
+from core.sim.trigger import DEFAULT_FRACTION
 
 WIDGETS_TCSS = Path(__file__).with_name("widgets.tcss")
 """Stylesheet of these widgets: add it to the CSS_PATH of any app or screen using them."""
@@ -89,7 +90,7 @@ class SupervisionView(Widget, can_focus=True):
         cards: Any,
         clock: Callable[[], float],
         metric: str = "hucb",
-        fraction: float = 0.15,
+        fraction: float = DEFAULT_FRACTION,
         mono: bool = False,
         show_heatmap: bool = True,
         *,

@@ -1,4 +1,4 @@
-"""Robot-initiated handover on a confidence metric (SPEC 5 and 6).
+"""Robot-initiated handover on a confidence metric (the trigger of `core.sim.trigger`).
 
 In an unconfident state the robot stops and raises the alarm; the human gives
 exactly one action; the robot re-checks the new state and either goes on by
@@ -12,24 +12,12 @@ from typing import Any
 import numpy as np
 
 from core.errors import InputError
+from core.sim.trigger import DEFAULT_FRACTION, unconfident_states
 from .base import HUMAN, ROBOT, HandoverController, register
 
-METRIC_NAMES = ("count", "choice_difficulty", "gaussian_choice_difficulty", "hucb")
-
-
 def unconfident_mask(policy: Any, metric: str, fraction: float | None = None, threshold: float | None = None) -> np.ndarray:
-    """States where the robot asks for help, from a trained policy.
-
-    With `fraction` the SPEC 5 rule (`policy.unconfident`); with `threshold`
-    every evaluable state whose oriented score is below it.
-    """
-    if metric not in policy.scores:
-        raise InputError("--metric", f"unknown metric {metric!r} (known: {', '.join(sorted(policy.scores))})")
-    if threshold is not None:
-        scores = np.asarray(policy.scores[metric], dtype=float)
-        with np.errstate(invalid="ignore"):
-            return np.asarray(policy.evaluable, dtype=bool) & (scores < float(threshold))
-    return np.asarray(policy.unconfident(metric, 0.15 if fraction is None else float(fraction)), dtype=bool)
+    """States where the robot asks for help, from a trained policy (`core.sim.trigger`)."""
+    return np.asarray(unconfident_states(policy.scores, policy.evaluable, metric, fraction, threshold), dtype=bool)
 
 
 @register
@@ -71,7 +59,7 @@ class RobotInitiated(HandoverController):
                 raise InputError("--controller", "controller 'robot' needs a policy or an unconfident-state mask")
             unconfident = unconfident_mask(policy, metric, fraction, threshold)
         if fraction is None and threshold is None:
-            fraction = 0.15
+            fraction = DEFAULT_FRACTION
         mask = np.asarray(unconfident, dtype=bool)
         if mask.ndim != 1:
             raise InputError("--controller", "the unconfident-state mask must be one-dimensional")

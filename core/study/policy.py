@@ -1,0 +1,36 @@
+"""The policy a study runs on: one function builds it for the app, the pilot and every command.
+
+A study config names a layout, a seed and a training budget; the policy is
+trained once per (layout, seed, episodes) and then loaded from the policy
+cache. The handover fraction and the metric are not part of it: they choose
+which states of the same policy trigger the alarm, so changing them reuses
+the cached policy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable
+
+from core.sim.config import Settings
+from core.sim.layout import Layout, load_named_layout
+from core.sim.policyfile import Policy, cached_policy
+
+
+def policy_settings(config: Any) -> Settings:
+    """The training settings of a study's policy: the defaults with the config's episodes."""
+    base = Settings()
+    return replace(base, train=replace(base.train, episodes=int(config.episodes)))
+
+
+def study_policy(config: Any, progress: Callable[[int, int], None] | None = None, cache: Path | None = None,
+                 source: str | Path | None = None, layout: Layout | None = None) -> Policy:
+    """The trained policy of a study config (trained once, then cached).
+
+    source: the config file, named in the error if its layout is not found;
+    layout: the config's layout when the caller has already loaded it.
+    """
+    if layout is None:
+        layout = load_named_layout(config.layout, source=source)
+    return cached_policy(layout, config.seed, policy_settings(config), progress=progress, cache=cache)
