@@ -8,7 +8,7 @@ Prints, from one run on this machine:
   same kernel interpreted), with the ratios;
 - the full protocol (train + all four metrics + evaluation) wall time;
 - peak resident memory of the full protocol (measured in a child process).
-Targets (issue 2): full protocol <= 20 s, >= 30x the straightforward loop,
+Targets: full protocol <= 20 s, >= 30x the straightforward loop,
 peak memory <= 1 GiB.
 """
 

@@ -1,4 +1,4 @@
-"""Time 100 simulated participants through the whole study protocol (issue 4 target: <= 30 s).
+"""Time 100 simulated participants through the whole study protocol (target: <= 30 s).
 
 Each participant plays two 120 s rounds at 2 actions per second (the paper's
 settings, studies/paper.yaml), answers both surveys after each and the final

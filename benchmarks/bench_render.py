@@ -9,7 +9,7 @@ policy, once running on its own clock (--rate 4) to count bytes per robot
 step in steady state, and once paused, stepped with the `n` key. The child
 wraps Textual's compositor refresh with a timer (nothing else is changed) and
 reports the render durations and the engine's tick count when it quits.
-Targets (issue 3): <= 2 KB and <= 5 ms per robot step at 160x50, first frame
+Targets: <= 2 KB and <= 5 ms per robot step at 160x50, first frame
 <= 1.5 s from launch. Prints figures; asserts nothing.
 """
 

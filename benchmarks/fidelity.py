@@ -1,4 +1,4 @@
-"""Fidelity table: the paper's Fig. 5 beside this project's, for the readings SPEC 8 names.
+"""Fidelity table: the paper's Fig. 5 beside this project's, for the readings of docs/method.md, "Fidelity".
 
     .venv/bin/python benchmarks/fidelity.py [--envs 200] [--episodes 9000] [--seed 0] [--out docs/fidelity.md]
 

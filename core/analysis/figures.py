@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from core.analysis.logs import HYPOTHESES, measure_values
+from core.analysis.report import HYPOTHESES, measure_values
 from core.files import write_output
 
 FIGURES = {

@@ -1,4 +1,4 @@
-"""Session logs to the paper's results (Section IV-D, SPEC 7).
+"""Session logs read into the measures the analysis uses (Section IV-D of the paper).
 
 Loading refuses any file that is not a usable session log with an
 ``InputError`` naming it (empty, binary, not JSON, truncated, wrong schema,
@@ -30,19 +30,10 @@ CONDITIONS = ("robot", "human")
 """Robot-initiated and human-initiated handover, as named in the logs."""
 MAX_LOG_BYTES = 256 << 20
 
-# SPEC 7: measure and hypothesised sign of robot - human.
-HYPOTHESES: dict[str, tuple[str, str]] = {
-    "H1": ("targets_found", "greater"),
-    "H2": ("matches", "greater"),
-    "H3": ("sus", "greater"),
-    "H4": ("tlx", "less"),
-}
-DIRECTION_TEXT = {"greater": "robot > human", "less": "robot < human"}
 # The answer each forced-choice question predicts: the human-initiated round
 # needed more effort (H4's reading), the robot-initiated robot looked smarter.
 FORCED_CHOICE = {"more_effort": "human", "more_intelligent": "robot"}
 TLX_SUBSCALES = TLX_SCALES
-MEASURES = ("targets_found", "matches", "tlx", "sus", "handovers", "mean_response_s")
 
 
 @dataclass(frozen=True)
@@ -356,133 +347,3 @@ def load_sessions(paths: list[str | Path], include_pilot: bool = False, skip_bad
                                        "give only one log per participant")
         by_id[rec.participant] = rec.path
     return result
-
-
-# -- the report ---------------------------------------------------------------
-
-def _clean(x):
-    """JSON-safe: nan and inf become None; tuples become lists."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    return x
-
-
-def build_table(sessions: list[SessionRecord]) -> list[dict[str, Any]]:
-    """The participant x condition table, one row per finished round."""
-    rows = []
-    for rec in sorted(sessions, key=lambda s: s.participant):
-        for cond in CONDITIONS:
-            r = rec.rounds.get(cond)
-            if r is None:
-                continue
-            rows.append({
-                "participant": rec.participant,
-                "condition": cond,
-                "targets_found": r.targets_found,
-                "matches": r.matches,
-                "tlx": r.tlx,
-                "sus": r.sus,
-                "handovers": r.handovers,
-                "mean_response_s": r.mean_response_s,
-            })
-    return rows
-
-
-def measure_values(table: list[dict[str, Any]], measure: str):
-    """(all robot values, all human values, paired robot, paired human) of one measure."""
-    cells: dict[str, dict[str, float]] = {}
-    for row in table:
-        v = row[measure]
-        if v is not None:
-            cells.setdefault(row["participant"], {})[row["condition"]] = float(v)
-    robot_all = [c["robot"] for c in cells.values() if "robot" in c]
-    human_all = [c["human"] for c in cells.values() if "human" in c]
-    both = [c for c in cells.values() if len(c) == 2]
-    return robot_all, human_all, [c["robot"] for c in both], [c["human"] for c in both]
-
-
-def build_report(sessions: list[SessionRecord], files: list[str], pilot_included: bool) -> dict[str, Any]:
-    """The report JSON of issue 4 (schema 1)."""
-    from core.analysis import stats
-
-    table = build_table(sessions)
-    hypotheses = {}
-    for name, (measure, alternative) in HYPOTHESES.items():
-        ra, ha, rp, hp = measure_values(table, measure)
-        c = stats.compare(ra, ha, rp, hp, alternative)
-        hypotheses[name] = {
-            "measure": measure,
-            "direction": DIRECTION_TEXT[alternative],
-            "means": {"robot": c.mean_a, "human": c.mean_b},
-            "paired": {"t": c.paired.t, "df": c.paired.df, "p": c.paired.p},
-            "welch": {"t": c.welch.t, "df": c.welch.df, "p": c.welch.p},
-            "dz": c.dz,
-            "ci95": list(c.ci95),
-            "n_for_80_power": c.n_for_80_power,
-        }
-    forced = {}
-    for q, predicted in FORCED_CHOICE.items():
-        answers = [getattr(s, q) for s in sessions if getattr(s, q) is not None]
-        k = {cond: answers.count(cond) for cond in CONDITIONS}
-        forced[q] = {"robot": k["robot"], "human": k["human"],
-                     "p": stats.binomial_one_sided(k[predicted], len(answers))}
-    return _clean({
-        "schema": SCHEMA,
-        "sessions": len(sessions),
-        "pilot_included": pilot_included,
-        "files": list(files),
-        "table": table,
-        "hypotheses": hypotheses,
-        "forced_choice": forced,
-    })
-
-
-def analyze_paths(paths: list[str | Path], include_pilot: bool = False, skip_bad: bool = False):
-    """Load and analyse: (report dict, LoadResult). InputError when nothing is left to analyse."""
-    loaded = load_sessions(paths, include_pilot=include_pilot, skip_bad=skip_bad)
-    if not loaded.sessions:
-        why = []
-        if loaded.skipped_pilot:
-            why.append(f"{len(loaded.skipped_pilot)} pilot log(s) left out (add --include-pilot to use them)")
-        if loaded.skipped_bad:
-            why.append(f"{len(loaded.skipped_bad)} bad file(s) skipped")
-        if loaded.skipped_reports:
-            why.append(f"{len(loaded.skipped_reports)} analysis report(s) left out")
-        where = ", ".join(str(p) for p in paths)
-        raise NoSessionsError(where, "no sessions to analyse" + (": " + "; ".join(why) if why else ""), loaded)
-    report = build_report(loaded.sessions, [s.path for s in loaded.sessions], include_pilot)
-    return report, loaded
-
-
-def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> None:
-    """Refuse an output file that would replace a session log (an input or any other)."""
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a directory; --out takes a file name, e.g. report.json")
-    target = path.resolve()
-    if any(Path(q).resolve() == target for q in inputs):
-        raise InputError(path, "is one of the session logs being analysed; refusing to overwrite it with the report")
-    if path.is_file():
-        try:
-            data = read_json(path)
-        except InputError:
-            return  # not JSON: an ordinary file the user chose to replace
-        if isinstance(data, dict) and ("participant" in data or "rounds" in data):
-            raise InputError(path, "holds a session log; refusing to overwrite it with the report")
-
-
-def write_report(report: dict[str, Any], path: str | Path, inputs: list[str | Path] = ()) -> None:
-    """Write the report JSON (atomically, so a reader never sees half of it).
-
-    Never replaces a session log: ``check_output_path`` first. File-system
-    failures are an InputError naming the path.
-    """
-    from core.files import write_output
-
-    path = Path(path)
-    check_output_path(path, inputs)
-    write_output(path, (json.dumps(report, indent=2, allow_nan=False) + "\n").encode("utf-8"), "report")

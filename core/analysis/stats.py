@@ -1,4 +1,4 @@
-"""The statistics of SPEC 7, on top of scipy.stats (imported inside functions).
+"""The statistics of the study (docs/method.md, "Statistics"), on top of scipy.stats (imported inside functions).
 
 Every comparison is ``a - b`` with ``a`` the robot-initiated condition and
 ``b`` the human-initiated one. ``alternative`` names the hypothesised sign of

@@ -2,7 +2,7 @@
 
 Settings come from defaults, then a YAML experiment file (``--config FILE``),
 then ``--set section.key=value`` overrides; results record the full set
-(``settings_to_dict``). Names follow SPEC section 9.
+(``settings_to_dict``). docs/method.md says what each one decides.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ MAX_ROLLOUTS = 25_000_000  # envs x autonomy_starts: their start states are draw
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Tabular Q-learning (SPEC 2)."""
+    """Tabular Q-learning (docs/method.md, "Learning")."""
 
     start: str = "random"
     """Where training episodes start: `random` (a random evaluable state) or `fixed` (the layout's start)."""
@@ -48,7 +48,7 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class HucbConfig:
-    """Historical upper confidence bound (SPEC 4.4, after White & White 2010)."""
+    """Historical upper confidence bound (after White & White 2010; docs/method.md, "Confidence metrics")."""
 
     score: str = "signed"
     """`signed`: UCB - Q (default, reproduces the paper); `absolute`: |Q - UCB| (the paper's words). Smaller = more confident."""
@@ -64,7 +64,7 @@ class HucbConfig:
 
 @dataclass(frozen=True)
 class GaussianConfig:
-    """Gaussian choice difficulty (SPEC 4.3)."""
+    """Gaussian choice difficulty (docs/method.md, "Confidence metrics")."""
 
     z: float = 1.2816
     """Standard-normal quantile of the upper value (1.2816 = 90th percentile)."""
@@ -76,7 +76,7 @@ DEFAULT_FRACTION = 0.15
 
 @dataclass(frozen=True)
 class HandoverConfig:
-    """The handover trigger (SPEC 5)."""
+    """The handover trigger (docs/method.md, "The handover trigger")."""
 
     fraction: float = DEFAULT_FRACTION
     """Share of evaluable states, least confident first, that trigger a handover."""

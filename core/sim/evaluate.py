@@ -1,8 +1,7 @@
-"""The paper's simulation evaluation (Section III-C..E, SPEC 5)."""
+"""The paper's simulation evaluation (Section III-C..E; docs/method.md, "The handover trigger")."""
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable
 
@@ -96,7 +95,7 @@ def _midranks(x: np.ndarray) -> np.ndarray:
 def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
                       optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
                       rng: np.random.Generator, starts: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Supervised rollouts (SPEC 5): the robot acts unless its state is flagged,
+    """Supervised rollouts (the autonomy fraction): the robot acts unless its state is flagged,
     where a simulated supervisor gives the optimal action.
 
     starts (E, n_starts), when given, are the start states (see

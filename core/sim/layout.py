@@ -1,4 +1,4 @@
-"""YAML maze layouts (SPEC 1, "Layout files"), validated into a frozen dataclass."""
+"""YAML maze layouts (docs/method.md, "Layouts"), validated into a frozen dataclass."""
 
 from __future__ import annotations
 
@@ -106,7 +106,7 @@ def reachable(layout: Layout, src: Cell, dst: Cell, blocked: Cell | None = None)
     """Can the robot drive from src to dst without entering `blocked`?
 
     Turning is free, so this is a search over cells with the eight forward
-    moves; a diagonal step needs only its target cell free (SPEC 1).
+    moves; a diagonal step needs only its target cell free.
     """
     if src == dst:
         return True

@@ -1,4 +1,4 @@
-"""The four confidence metrics (paper III-C, SPEC 4), as pure functions of the tables.
+"""The four confidence metrics (paper III-C; docs/method.md, "Confidence metrics"), as pure functions of the tables.
 
 Each returns an oriented score of shape (E, S): higher = more confident. The
 handover trigger flags the lowest scores, so every metric is oriented before
@@ -97,7 +97,7 @@ def hucb_bound(history: np.ndarray, n_valid: np.ndarray, group: int, samples: in
 
 @register("hucb")
 def historical_ucb(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
-    """Historical upper confidence bound of the greedy action (paper III-C(4), SPEC 4.4).
+    """Historical upper confidence bound of the greedy action (paper III-C(4)).
 
     signed: -(UCB - Q); absolute: -|Q - UCB|. Fewer than k recorded values: -inf
     (least confident).

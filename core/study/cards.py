@@ -1,4 +1,4 @@
-"""The memory-matching side task of the supervised round (SPEC 6), headless.
+"""The memory-matching side task of the supervised round (docs/method.md, "The supervised round"), headless.
 
 Cards lie face down in pairs. Turning two face up either clears them (a
 match: they stay face up) or turns both back after `flip_back_s`. A cleared

@@ -1,4 +1,4 @@
-"""The study config (SPEC 6): one YAML file holds every setting of a session.
+"""The study config (docs/method.md, "The supervised round"): one YAML file holds every setting of a session.
 
 Loaded and validated like layouts: unknown keys and wrong types are an
 InputError naming the file and the line. `studies/paper.yaml` holds the

@@ -1,4 +1,4 @@
-"""The clock-driven supervised round of SPEC 6, headless.
+"""The clock-driven supervised round (docs/method.md, "The supervised round"), headless.
 
 The app, the tests and the simulated participants all drive this one engine:
 they move its clock with ``advance(t)`` (seconds into the round; a whole

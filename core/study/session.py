@@ -1,4 +1,4 @@
-"""Crash-safe session logs of a study (issue 3, "Session log").
+"""Crash-safe session logs of a study (the schema is in the README, "Session logs").
 
 Two files per participant in the sessions folder:
 

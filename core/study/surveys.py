@@ -1,4 +1,4 @@
-"""Questionnaires of the study (SPEC 6): NASA-TLX, SUS and the final survey.
+"""Questionnaires of the study (docs/method.md, "Surveys and scoring"): NASA-TLX, SUS and the final survey.
 
 Scoring: raw NASA-TLX = mean of the six 0-100 subscales (performance runs
 from 0 = perfect to 100 = failure, so higher is always worse); SUS =

@@ -9,6 +9,7 @@ import pytest
 from scipy import stats as ss
 
 from core.analysis import logs as analysis
+from core.analysis import report as report_mod
 from core.errors import InputError
 
 
@@ -62,7 +63,7 @@ def write_study(tmp_path, n=7, **kw):
 
 
 def test_report_shape_and_h1_against_scipy(tmp_path):
-    report, loaded = analysis.analyze_paths([write_study(tmp_path)])
+    report, loaded = report_mod.analyze_paths([write_study(tmp_path)])
     assert set(report) == {"schema", "sessions", "pilot_included", "files", "table", "hypotheses", "forced_choice"}
     assert report["schema"] == 1 and report["sessions"] == 7 and report["pilot_included"] is False
     assert len(report["files"]) == 7 and len(report["table"]) == 14
@@ -91,7 +92,7 @@ def test_report_shape_and_h1_against_scipy(tmp_path):
 def test_forced_choice_counts_the_hypothesised_answer(tmp_path):
     for i, ans in enumerate(["robot", "human", "human"]):
         (tmp_path / f"P{i}.json").write_text(json.dumps(make_log(f"P{i}", more_effort=ans)))
-    fc = analysis.analyze_paths([tmp_path])[0]["forced_choice"]["more_effort"]
+    fc = report_mod.analyze_paths([tmp_path])[0]["forced_choice"]["more_effort"]
     assert (fc["robot"], fc["human"]) == (1, 2)
     assert fc["p"] == pytest.approx(ss.binomtest(2, 3, 0.5, alternative="greater").pvalue)
 
@@ -99,22 +100,22 @@ def test_forced_choice_counts_the_hypothesised_answer(tmp_path):
 def test_pilot_logs_left_out_unless_asked(tmp_path):
     (tmp_path / "real.json").write_text(json.dumps(make_log("P01")))
     (tmp_path / "sim.json").write_text(json.dumps(make_log("SIM01", pilot=True)))
-    report, loaded = analysis.analyze_paths([tmp_path])
+    report, loaded = report_mod.analyze_paths([tmp_path])
     assert report["sessions"] == 1 and report["pilot_included"] is False
     assert loaded.skipped_pilot == [str(tmp_path / "sim.json")]
-    report, _ = analysis.analyze_paths([tmp_path], include_pilot=True)
+    report, _ = report_mod.analyze_paths([tmp_path], include_pilot=True)
     assert report["sessions"] == 2 and report["pilot_included"] is True
 
 
 def test_only_pilot_logs_says_so(tmp_path):
     (tmp_path / "sim.json").write_text(json.dumps(make_log("SIM01", pilot=True)))
     with pytest.raises(InputError, match="no sessions to analyse: 1 pilot log.*--include-pilot"):
-        analysis.analyze_paths([tmp_path])
+        report_mod.analyze_paths([tmp_path])
 
 
 def test_too_few_participants_give_nulls_not_nan(tmp_path):
     (tmp_path / "a.json").write_text(json.dumps(make_log("P01")))
-    report, _ = analysis.analyze_paths([tmp_path])
+    report, _ = report_mod.analyze_paths([tmp_path])
     h1 = report["hypotheses"]["H1"]
     assert h1["paired"]["p"] is None and h1["dz"] is None and h1["n_for_80_power"] is None
     json.dumps(report, allow_nan=False)
@@ -128,7 +129,7 @@ def test_incomplete_session_uses_finished_rounds_only(tmp_path):
     log["final_survey"] = None
     del log["rounds"][1]["tlx"]  # crashed before the second round's surveys
     (tmp_path / "P09.json").write_text(json.dumps(log))
-    report, loaded = analysis.analyze_paths([tmp_path])
+    report, loaded = report_mod.analyze_paths([tmp_path])
     rec = next(s for s in loaded.sessions if s.participant == "P09")
     assert set(rec.rounds) == {"robot"} and rec.dropped_rounds == 1
     h1 = report["hypotheses"]["H1"]
@@ -141,7 +142,7 @@ def test_duplicate_participant_refused(tmp_path):
     (tmp_path / "a.json").write_text(json.dumps(make_log("P01")))
     (tmp_path / "b.json").write_text(json.dumps(make_log("P01")))
     with pytest.raises(InputError, match="P01 is also in"):
-        analysis.analyze_paths([tmp_path])
+        report_mod.analyze_paths([tmp_path])
 
 
 BAD = {
@@ -217,8 +218,8 @@ def test_skip_bad_names_each_and_goes_on(tmp_path):
     (tmp_path / "empty.json").write_bytes(b"")
     (tmp_path / "trunc.json").write_text('{"schema": 1, "rounds": [')
     with pytest.raises(InputError, match="empty.json"):
-        analysis.analyze_paths([tmp_path])
-    report, loaded = analysis.analyze_paths([tmp_path], skip_bad=True)
+        report_mod.analyze_paths([tmp_path])
+    report, loaded = report_mod.analyze_paths([tmp_path], skip_bad=True)
     assert report["sessions"] == 2
     assert len(loaded.skipped_bad) == 2
     assert any("empty.json" in s for s in loaded.skipped_bad) and any("trunc.json" in s for s in loaded.skipped_bad)
@@ -235,9 +236,9 @@ def test_paths_missing_or_empty_dir(tmp_path):
 
 def test_written_report_is_strict_json(tmp_path):
     (tmp_path / "s").mkdir()
-    report, _ = analysis.analyze_paths([write_study(tmp_path / "s")])
+    report, _ = report_mod.analyze_paths([write_study(tmp_path / "s")])
     out = tmp_path / "r.json"
-    analysis.write_report(report, out)
+    report_mod.write_report(report, out)
     back = json.loads(out.read_text())
     assert back == json.loads(json.dumps(report))
     assert not math.isnan(back["hypotheses"]["H2"]["paired"]["t"])
@@ -249,9 +250,9 @@ def test_scores_rounded_by_another_tool_are_accepted_real_mismatches_are_not(tmp
     tlx.update(mental=48, physical=48, temporal=47)  # mean 46.33 -> written as 46 (rounded)
     tlx["score"] = 46
     (tmp_path / "P01.json").write_text(json.dumps(log))
-    report, _ = analysis.analyze_paths([tmp_path])
+    report, _ = report_mod.analyze_paths([tmp_path])
     assert report["table"][0]["tlx"] == 46
     log["rounds"][1]["sus"]["score"] += 2.5  # one answer's worth off
     (tmp_path / "P01.json").write_text(json.dumps(log))
     with pytest.raises(InputError, match=r"sus.score: expected 62.5 for these items, got 65.0"):
-        analysis.analyze_paths([tmp_path])
+        report_mod.analyze_paths([tmp_path])

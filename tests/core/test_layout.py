@@ -1,4 +1,4 @@
-"""Layout files (SPEC 1): shipped layouts load, and every bad file is one clear line."""
+"""Layout files (docs/method.md, "Layouts"): shipped layouts load, and every bad file is one clear line."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from core.sim.layout import HEADINGS, MAX_FILE_BYTES, Layout, layout_from_dict, 
 from core.resources import default_layout_path, layouts_dir
 from core.sim.layout import load_named_layout, resolve_layout
 
-SPEC_EXAMPLE_MAP = """\
+PAPER_MAP = """\
 ............
 ..#....#....
 ..#......#..
@@ -66,13 +66,13 @@ def test_default_layout_is_the_spec_example():
     lay = load_layout(default_layout_path())
     assert lay.name == "paper-5x12"
     assert (lay.rows, lay.cols) == (5, 12)
-    assert lay.map_text + "\n" == SPEC_EXAMPLE_MAP
+    assert lay.map_text + "\n" == PAPER_MAP
     assert lay.start == (4, 0) and HEADINGS[lay.start_heading] == "N"
     assert lay.goal is None and lay.trap is None
     assert sum(row.count("#") for row in lay.grid) == 6
-    # The map block in the file is the SPEC text, byte for byte.
+    # The map block in the file is the documented default map, byte for byte.
     raw = default_layout_path().read_text(encoding="utf-8")
-    assert "map: |\n" + "".join(f"  {r}\n" for r in SPEC_EXAMPLE_MAP.splitlines()) in raw
+    assert "map: |\n" + "".join(f"  {r}\n" for r in PAPER_MAP.splitlines()) in raw
 
 
 @pytest.mark.parametrize("path", sorted(layouts_dir().glob("*.yaml")), ids=lambda p: p.stem)
@@ -314,7 +314,7 @@ def test_goal_only_through_the_trap(tmp_path):
 
 
 def test_diagonal_squeeze_reaches_the_goal():
-    # The goal is reachable only diagonally between two walls: allowed (SPEC 1).
+    # The goal is reachable only diagonally between two walls: allowed (a diagonal step needs only its target cell free).
     lay = parse_layout(yaml_with_map(["S.#.", "..#.", "...#", "##.G"]))
     assert reachable(lay, lay.start, lay.goal)
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from core.analysis import pilot
-from core.analysis.logs import analyze_paths, parse_session
+from core.analysis.logs import parse_session
+from core.analysis.report import analyze_paths
 from core.sim.config import Settings
 from core.errors import InputError
 from core.sim.layout import load_layout

@@ -13,7 +13,8 @@ import os
 
 import pytest
 
-from core.analysis import logs as analysis, stats
+from core.analysis import logs as analysis
+from core.analysis import stats
 from core.errors import InputError
 from tui.cli import main
 

@@ -1,4 +1,4 @@
-"""Grid dynamics (SPEC 1) against hand-worked cases, and environment draws."""
+"""Grid dynamics (docs/method.md, "World and dynamics") against hand-worked cases, and environment draws."""
 
 from __future__ import annotations
 
@@ -175,7 +175,7 @@ def test_forward_onto_goal_and_trap_cells_is_allowed():
 
 
 def reference_next(lay, s: int, a: int) -> int:
-    """A straightforward per-state reading of SPEC 1."""
+    """A straightforward per-state reading of the dynamics as documented."""
     cell, h = divmod(s, 8)
     r, c = divmod(cell, lay.cols)
     if a == L:

@@ -47,7 +47,9 @@ def load_or_explain(args):
     """analyze_paths, naming every skipped file on stderr when nothing is left (then the error)."""
     from rich.console import Console
 
-    from core.analysis.logs import NoSessionsError, analyze_paths
+    from core.analysis.logs import NoSessionsError
+
+    from core.analysis.report import analyze_paths
 
     try:
         return analyze_paths(args.paths, include_pilot=args.include_pilot, skip_bad=args.skip_bad)
@@ -60,7 +62,7 @@ def print_report(console, report, loaded) -> None:
     """Rich tables of the participant x condition table, H1-H4 and the forced choices."""
     from rich.table import Table
 
-    from core.analysis.logs import HYPOTHESES, MEASURES
+    from core.analysis.report import HYPOTHESES, MEASURES
 
     pilots = sum(1 for s in loaded.sessions if s.pilot)
     kinds = f"{len(loaded.sessions) - pilots} real, {pilots} pilot"
@@ -119,7 +121,7 @@ def print_report(console, report, loaded) -> None:
     f = Table(title="Forced choice (one-sided binomial vs 50%)")
     for col in ("question", "robot", "human", "predicted", "p"):
         f.add_column(col)
-    from core.analysis.logs import FORCED_CHOICE
+    from core.analysis.report import FORCED_CHOICE
 
     for q, r in report["forced_choice"].items():
         f.add_row(q, str(r["robot"]), str(r["human"]), FORCED_CHOICE[q], fmt_p(r["p"]))
@@ -131,13 +133,13 @@ def run(args) -> int:
 
     from rich.console import Console
 
-    from core.analysis.logs import write_report
+    from core.analysis.report import write_report
 
     console = Console()
     report, loaded = load_or_explain(args)
     # Both outputs checked before either is written: a bad --plots must not leave a report behind.
     if args.out:
-        from core.analysis.logs import check_output_path
+        from core.analysis.report import check_output_path
         from core.files import check_writable
 
         check_writable(args.out, "report", "--out")

@@ -23,7 +23,7 @@ def run(args) -> int:
     from rich.table import Table
 
     from core.analysis import stats
-    from core.analysis.logs import HYPOTHESES
+    from core.analysis.report import HYPOTHESES
     from core.errors import InputError
 
     from .analyze import load_or_explain, print_skipped

@@ -1,4 +1,4 @@
-"""`handover study`: run one participant's supervision session (SPEC 6)."""
+"""`handover study`: run one participant's supervision session (docs/method.md, "The supervised round")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The handover-controller interface and its registry (SPEC 6).
+"""The handover-controller interface and its registry (docs/method.md, "The supervised round").
 
 A controller decides who drives the robot: the round engine asks it, before
 every robot action, whether the robot must wait for a human action in the
