@@ -1,0 +1,190 @@
+"""One writer per session: an OS-level lock that a second process cannot take.
+
+A session (or a pilot run into a folder) is held through a POSIX record
+lock (``fcntl.lockf``) on a small hidden file beside the logs,
+``.P07.lock``, which also says who holds it (pid, host, since when, the
+command). The kernel drops the lock when the holder exits in any way,
+SIGKILL included, so a crash never leaves a session blocked; a stale file
+without a lock is simply taken over.
+
+Readers that must not disturb a running session (the roster, the live
+view) ask the kernel who holds the lock with ``F_GETLK``, which never takes
+it (`holder`).
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import socket
+import struct
+import sys
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from core.errors import InputError
+
+LOCK_PREFIX = "."
+LOCK_SUFFIX = ".lock"
+MAX_INFO_BYTES = 4096
+
+_HELD: dict[str, "SessionLock"] = {}
+# Locks this process holds. POSIX drops a process's lock when it closes *any*
+# descriptor of the file, so this process must never open its own lock file
+# again to ask who holds it.
+
+
+@dataclass(frozen=True)
+class Holder:
+    """Who holds a session's lock."""
+
+    pid: int
+    """Process id of the holder (as the kernel reports it)."""
+    since: str | None
+    """ISO-8601 time the lock was taken (None if the holder wrote nothing yet)."""
+    host: str | None
+    """Machine name of the holder."""
+    command: str | None
+    """The holder's command line, shortened."""
+
+    def describe(self) -> str:
+        """'pid 1234 on host since 2026-12-16T07:00:00+00:00'."""
+        out = f"pid {self.pid}"
+        if self.host and self.host != socket.gethostname():
+            out += f" on {self.host}"
+        if self.since:
+            out += f" since {self.since}"
+        return out
+
+
+def lock_path(sessions_dir: str | Path, name: str) -> Path:
+    """The lock file of a participant (or of a pilot run, name "pilot")."""
+    return Path(sessions_dir) / f"{LOCK_PREFIX}{name}{LOCK_SUFFIX}"
+
+
+def _flock_struct(kind: int) -> bytes:
+    # struct flock on Linux: short l_type, short l_whence, off_t l_start, off_t l_len, pid_t l_pid
+    return struct.pack("hhqqi4x", kind, os.SEEK_SET, 0, 0, 0)
+
+
+def _read_info(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_INFO_BYTES)
+        info = json.loads(raw.decode("utf-8")) if raw.strip() else {}
+        return info if isinstance(info, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def holder(sessions_dir: str | Path, name: str) -> Holder | None:
+    """Who holds the lock now, or None; never takes the lock, never writes."""
+    path = lock_path(sessions_dir, name)
+    mine = _HELD.get(os.path.abspath(path))
+    if mine is not None:
+        return mine.holder
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return None
+    try:
+        try:
+            answer = fcntl.fcntl(fd, fcntl.F_GETLK, _flock_struct(fcntl.F_WRLCK))
+            kind, _, _, _, pid = struct.unpack("hhqqi4x", answer)
+            if kind == fcntl.F_UNLCK:
+                return None
+        except OSError:
+            return None
+    finally:
+        os.close(fd)
+    info = _read_info(path)
+    return Holder(pid=int(pid), since=_text(info.get("since")), host=_text(info.get("host")),
+                  command=_text(info.get("command")))
+
+
+def _text(value) -> str | None:
+    return value[:200] if isinstance(value, str) else None
+
+
+class SessionLock:
+    """A held lock; `release` (or the end of the process) lets it go."""
+
+    def __init__(self, path: Path, fd: int):
+        self.path = path
+        self._fd: int | None = fd
+
+    @classmethod
+    def acquire(cls, sessions_dir: str | Path, name: str, what: str | None = None) -> "SessionLock":
+        """Take the lock of `name` in the folder, or InputError naming who holds it.
+
+        what: how the refusal names the thing ("session P10", "the pilot folder").
+        """
+        what = what or f"session {name}"
+        path = lock_path(sessions_dir, name)
+        while True:
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                raise InputError(path, f"cannot create the lock file of {what} ({exc.strerror or exc})") from None
+            try:
+                fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno not in (errno.EACCES, errno.EAGAIN):
+                    raise InputError(path, f"cannot lock {what} ({exc.strerror or exc})") from None
+                who = holder(sessions_dir, name)
+                by = who.describe() if who else "another process"
+                raise InputError(path, f"{what} is in use by {by}; only one process may write it at a time") from None
+            # The file may have been removed and made anew by another holder between
+            # our open and our lock: then we hold a lock on a name nobody sees. Try again.
+            try:
+                same = os.fstat(fd).st_ino == os.stat(path, follow_symlinks=False).st_ino
+            except OSError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        lock = cls(path, fd)
+        lock._write_info()
+        _HELD[os.path.abspath(path)] = lock
+        return lock
+
+    def _write_info(self) -> None:
+        command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
+        self.holder = Holder(pid=os.getpid(), since=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                             host=socket.gethostname(), command=command)
+        """This process, as `holder` reports it to others."""
+        data = json.dumps({"pid": self.holder.pid, "host": self.holder.host, "since": self.holder.since,
+                           "command": command}).encode()
+        try:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, data, 0)
+        except OSError:
+            pass  # the lock holds without its note; a full disk must not stop the session here
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def release(self) -> None:
+        """Let the lock go (idempotent); the file is removed first, so nobody waits on a dead name."""
+        if self._fd is None:
+            return
+        _HELD.pop(os.path.abspath(self.path), None)
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
+        try:
+            os.close(self._fd)  # closing drops the POSIX lock
+        finally:
+            self._fd = None
+
+    def __enter__(self) -> "SessionLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
