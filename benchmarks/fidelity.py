@@ -45,6 +45,9 @@ def pct(x) -> str:
 
 def run(overrides: list[str], args) -> dict:
     base = [f"evaluate.envs={args.envs}", f"train.episodes={args.episodes}", f"evaluate.seed={args.seed}"]
+    # A row's own setting (the seed rows) replaces the base one: a key may be given once.
+    own = {o.split("=", 1)[0] for o in overrides}
+    base = [b for b in base if b.split("=", 1)[0] not in own]
     return run_evaluation(load_layout(default_layout_path()), apply_overrides(Settings(), base + overrides))
 
 
