@@ -1,6 +1,6 @@
 """Benchmark-only: Q-learning vectorised with numpy across a batch of environments.
 
-Kept to measure the design choice in core/train.py: one numpy operation per
+Kept to measure the design choice in core/sim/train.py: one numpy operation per
 step over all environments was the first implementation; it reached only
 4-8x the straightforward per-step loop here (bench_engine.py prints it), where
 30x is the target, so the engine compiles its per-step kernel with numba instead. Same algorithm and bookkeeping, but it
