@@ -130,3 +130,17 @@ def test_binary_files_and_skipped_folders_are_not_scanned(tmp_path):
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv" / "site.py").write_bytes(planted)
     assert find_references(repository_files(tmp_path), tmp_path) == []
+
+
+def test_every_cited_section_of_the_method_page_exists():
+    headings = {line[3:].strip() for line in (ROOT / "docs" / "method.md").read_text(encoding="utf-8").splitlines()
+                if line.startswith("## ")}
+    cite = re.compile(r'method\.md\)?, "([^"]+)"')
+    cited = {}
+    for path in repository_files(ROOT):
+        if path.suffix in (".py", ".md", ".yaml", ".tcss") and path.is_file():
+            for m in cite.finditer(path.read_text(encoding="utf-8", errors="replace")):
+                cited.setdefault(m.group(1), path.relative_to(ROOT).as_posix())
+    assert cited, "no citation of docs/method.md found: the pattern no longer matches how code cites it"
+    missing = {name: where for name, where in cited.items() if name not in headings}
+    assert not missing, f"cited sections not in docs/method.md: {missing}"
