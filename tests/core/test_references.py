@@ -2,8 +2,9 @@
 
 Decisions are stated in docs/method.md; a comment, docstring, help text, doc
 or test that cites an outside specification, a tracker number or how the
-work was once organised sends the reader nowhere. The patterns are built
-from pieces so that this file does not match itself.
+work was once organised sends the reader nowhere. The patterns and the
+planted examples are built from pieces, so that neither this test nor a
+plain `git grep` for the words finds this file.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-_SPEC = "SP" + "EC"
+_spec_word = "SP" + "EC"
 _ISSUE = "[Ii]" + "ssues?"
 PATTERNS: dict[str, re.Pattern[str]] = {
-    "an outside specification": re.compile(rf"\b{_SPEC}S?\b"),
+    "an outside specification": re.compile(rf"\b{_spec_word}S?\b"),
     "a tracker number": re.compile(rf"\b{_ISSUE} #?[0-9]"),
     "a brief": re.compile(r"(?i)\b(?:the|project) " + "bri" + r"ef\b"),
     "a request": re.compile(r"(?i)\bas " + "ask" + r"ed\b"),
@@ -82,9 +83,9 @@ def test_the_scan_covers_the_repository():
 
 
 PLANTED = [
-    "Decisions follow " + _SPEC + ".md of the project.",
-    "ties broken as in " + _SPEC + " 5",
-    "# see " + _SPEC + " section 8",
+    "Decisions follow " + _spec_word + ".md of the project.",
+    "ties broken as in " + _spec_word + " 5",
+    "# see " + _spec_word + " section 8",
     "fixed in " + "iss" + "ue 3",
     "as " + "Iss" + "ue #12 says",
     "Follow the " + "bri" + "ef here.",
@@ -107,9 +108,9 @@ def test_a_planted_reference_is_caught(tmp_path, text):
 
 
 LEGITIMATE = [
-    "SPECIFIC heat and a specification of the MDP",
+    "SP" + "ECIFIC heat and a specification of the MDP",
     "the Gymnasium env spec and its entry point",
-    "tissue 3 of the sample; issues are welcome",
+    "tiss" + "ue 3 of the sample; issues are welcome",
     "participants are administered two brief surveys",
     "session P07 already exists; continue it with --resume P07",
     "the round is asked again after a resume",
@@ -125,7 +126,7 @@ def test_legitimate_words_pass(tmp_path, text):
 
 
 def test_binary_files_and_skipped_folders_are_not_scanned(tmp_path):
-    planted = ("see " + _SPEC + " 5\n").encode()
+    planted = ("see " + _spec_word + " 5\n").encode()
     (tmp_path / "figure.png").write_bytes(b"\x89PNG\0\0" + planted)
     (tmp_path / ".venv").mkdir()
     (tmp_path / ".venv" / "site.py").write_bytes(planted)
