@@ -1,4 +1,4 @@
-"""Where the shipped layouts and study configs live, installed or in a checkout."""
+"""Where the shipped layouts, study configs and sweep files live, installed or in a checkout."""
 
 from __future__ import annotations
 
@@ -24,6 +24,11 @@ def layouts_dir() -> Path:
 def studies_dir() -> Path:
     """Folder of the shipped study configs."""
     return _data_dir("studies")
+
+
+def sweeps_dir() -> Path:
+    """Folder of the shipped sweep files."""
+    return _data_dir("sweeps")
 
 
 def default_layout_path() -> Path:

@@ -17,9 +17,11 @@ other environments share the batch.
 
 from __future__ import annotations
 
+import contextvars
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -33,6 +35,22 @@ Progress = Callable[[int, int], None]
 """progress(done, total) callback; counts episodes over the batch."""
 
 _EPISODE_CHUNK = 250  # episodes per kernel call, so progress can be reported
+
+_THREADS: contextvars.ContextVar[int | None] = contextvars.ContextVar("handover_train_threads", default=None)
+
+
+@contextmanager
+def limit_threads(n: int):
+    """Train with at most n threads inside this block (the calling thread's context only).
+
+    A sweep runs one evaluation per Dask worker process: N workers each
+    training on every core would oversubscribe the machine N times.
+    """
+    token = _THREADS.set(max(1, int(n)))
+    try:
+        yield
+    finally:
+        _THREADS.reset(token)
 
 
 @dataclass
@@ -254,7 +272,7 @@ def train_batch(
                 done_eps[0] += ep1 - ep0
 
     total = E * cfg.episodes
-    workers = workers or min(E, os.cpu_count() or 1)
+    workers = workers or min(E, _THREADS.get() or os.cpu_count() or 1)
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_env, i) for i in range(E)]
         pending = set(futures)

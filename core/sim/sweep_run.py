@@ -1,0 +1,226 @@
+"""Running a sweep on Dask distributed: one task per cell, rows stored as cells finish.
+
+By default a `distributed.LocalCluster` on this machine (one single-threaded
+worker process per core); given a scheduler address, an existing cluster
+(for example `dask scheduler` and `dask worker` started by hand). Workers
+import `core.sim.sweep.run_cell` from their own environment, so each worker
+needs this package installed. Dask is imported here inside the functions
+only: `handover --help` never pays for it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+from core.errors import InputError, excerpt
+from core.sim.sweep import Cell, Sweep, cell_rows, run_cell
+from core.sim.sweep_store import ResultStore
+
+WORKER_WAIT_S = 60.0
+"""How long a run on an existing scheduler waits for its first worker."""
+CONNECT_TIMEOUT_S = 10.0
+
+Progress = Callable[[int, int], None]
+"""progress(cells done, cells in the sweep)."""
+Say = Callable[[str], None]
+
+
+@dataclass
+class SweepOutcome:
+    """What one run of a sweep did."""
+
+    total: int
+    """Cells of the sweep."""
+    done_before: int
+    """Cells that already had results when the run began (skipped)."""
+    ran: list[str] = field(default_factory=list)
+    """Ids of the cells this run computed, in the order they finished."""
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    """(cell id, one-line error) of cells whose run raised."""
+    rows: int = 0
+    """Rows of the consolidated table."""
+    seconds: float = 0.0
+    """Wall time of the run, cluster start and stop included."""
+    where: str = ""
+    """Which cluster ran the cells."""
+    workers: int = 0
+    """Workers (threads) the cluster offered."""
+
+
+def default_workers() -> int:
+    """One worker process per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[tuple[object, str]]:
+    """(Client, description) of a LocalCluster of `workers` processes, or of the cluster at `scheduler`."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        _probe(scheduler)
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S:.0f}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError("--scheduler", f"cannot reach a Dask scheduler at {excerpt(scheduler)!r} "
+                             f"({excerpt(str(exc), 120)})") from None
+        try:
+            yield client, f"the Dask scheduler at {scheduler}"
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                           env={"NUMBA_NUM_THREADS": "1"})
+    client = Client(cluster)
+    try:
+        yield client, f"a local Dask cluster ({len(cluster.workers)} worker processes, 1 thread each)"
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _probe(address: str) -> None:
+    """Fail fast on a tcp:// address where nothing listens (Dask itself retries until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return
+    if not host or not port:
+        return
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise InputError("--scheduler", f"cannot reach a Dask scheduler at {excerpt(address)!r} "
+                         f"({excerpt(exc.strerror or str(exc), 120)}); start one with `dask scheduler`") from None
+
+
+def _worker_check() -> str:
+    """Run on each worker: the version of this package it imports (the task's module included)."""
+    import core
+    import core.sim.sweep  # noqa: F401 - the task's module must import there
+
+    return core.__version__
+
+
+def check_workers(client, where: str, wait_s: float = WORKER_WAIT_S) -> int:
+    """Threads the cluster offers, after waiting for a first worker; InputError if none comes or none can run a cell."""
+    import core
+
+    try:
+        client.wait_for_workers(1, timeout=wait_s)
+    except TimeoutError:
+        raise InputError("--scheduler", f"no Dask worker joined {where} within {wait_s:.0f} s; start one with "
+                         "`dask worker ADDRESS` in this project's environment") from None
+    try:
+        versions = client.run(_worker_check)
+    except Exception as exc:  # noqa: BLE001 - a worker without this package: say so, whatever it raised
+        raise InputError("--scheduler", "a Dask worker cannot import this package (start workers in the "
+                         f"environment where `handover` is installed): {type(exc).__name__}: "
+                         f"{excerpt(exc, 120)}") from None
+    other = sorted({v for v in versions.values() if v != core.__version__})
+    if other:
+        raise InputError("--scheduler", f"Dask workers run version {', '.join(other)} of this package, "
+                         f"this is {core.__version__}; start them from the same environment")
+    info = client.scheduler_info()
+    return sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
+
+
+def run_cells(client, sweep: Sweep, store: ResultStore, cells: list[Cell], outcome: SweepOutcome,
+              progress: Progress | None = None) -> None:
+    """Submit one task per cell; store each cell's rows the moment it finishes."""
+    from distributed import as_completed
+
+    by_key = {f"handover-cell-{c.id}": c for c in cells}
+    futures = [client.submit(run_cell, c.layout, c.settings, key=key, pure=False) for key, c in by_key.items()]
+    done = outcome.done_before
+    try:
+        if progress:
+            progress(done, outcome.total)
+        for future in as_completed(futures):
+            cell = by_key[future.key]
+            try:
+                results = future.result()
+            except InputError as exc:
+                outcome.failed.append((cell.id, str(exc)))
+            except Exception as exc:  # noqa: BLE001 - one failed cell must not lose the others
+                outcome.failed.append((cell.id, f"{type(exc).__name__}: {excerpt(exc, 200)}"))
+            else:
+                store.add(cell, cell_rows(sweep.name, cell, results))
+                outcome.ran.append(cell.id)
+            future.release()
+            done += 1
+            if progress:
+                progress(done, outcome.total)
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+
+
+def run_sweep(sweep: Sweep, out: str | Path, scheduler: str | None = None, workers: int | None = None,
+              progress: Progress | None = None, say: Say | None = None) -> tuple[SweepOutcome, ResultStore]:
+    """Run the cells of `sweep` that `out` does not hold yet; returns the outcome and the (closed) store.
+
+    Nothing is created before the outputs are known to be this sweep's and
+    the cluster answers. The part files are written as cells finish, the
+    consolidated table at the end however the run ends (Ctrl+C included).
+    """
+    t0 = time.perf_counter()
+    probe = ResultStore.open(out, sweep, readonly=True)
+    todo = probe.todo()
+    outcome = SweepOutcome(total=len(sweep.cells), done_before=len(sweep.cells) - len(todo))
+    if say:
+        say(_plan(sweep, probe, todo))
+    if not todo:
+        store = ResultStore.open(out, sweep)
+        try:
+            outcome.rows = store.write()
+        finally:
+            store.close()
+        outcome.seconds = time.perf_counter() - t0
+        return outcome, store
+    n = min(workers or default_workers(), len(todo))
+    with dask_client(scheduler, None if scheduler else n) as (client, where):
+        outcome.where = where
+        outcome.workers = check_workers(client, where)
+        store = ResultStore.open(out, sweep)
+        try:
+            todo = store.todo()  # as found under the lock
+            outcome.done_before = len(sweep.cells) - len(todo)
+            if say:
+                say(f"running {len(todo)} cells on {where}")
+            try:
+                run_cells(client, sweep, store, todo, outcome, progress)
+            finally:
+                outcome.rows = store.write()
+        finally:
+            store.close()
+    outcome.seconds = time.perf_counter() - t0
+    return outcome, store
+
+
+def _plan(sweep: Sweep, store: ResultStore, todo: list[Cell]) -> str:
+    done = len(sweep.cells) - len(todo)
+    text = f"sweep {sweep.name}: {len(sweep.cells)} cells, {done} already done, {len(todo)} to run"
+    if store.elsewhere:
+        text += f" ({store.elsewhere} finished cells of an earlier grid kept in {store.parts}, not in the table)"
+    if store.unreadable:
+        text += f" ({len(store.unreadable)} unreadable part files: their cells run again)"
+    return text
