@@ -84,7 +84,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
                            env={"NUMBA_NUM_THREADS": "1"})
     client = Client(cluster)
     try:
-        yield client, f"a local Dask cluster ({len(cluster.workers)} worker processes, 1 thread each)"
+        n = len(cluster.workers)
+        yield client, f"a local Dask cluster ({n} worker process{'es' if n != 1 else ''}, 1 thread each)"
     finally:
         client.close()
         cluster.close()
@@ -160,7 +161,7 @@ def run_cells(client, sweep: Sweep, store: ResultStore, cells: list[Cell], outco
             except InputError as exc:
                 outcome.failed.append((cell.id, str(exc)))
             except Exception as exc:  # noqa: BLE001 - one failed cell must not lose the others
-                outcome.failed.append((cell.id, f"{type(exc).__name__}: {excerpt(exc, 200)}"))
+                outcome.failed.append((cell.id, f"{type(exc).__name__}: {excerpt(str(exc), 200)}"))
             else:
                 store.add(cell, cell_rows(sweep.name, cell, results))
                 outcome.ran.append(cell.id)
