@@ -424,8 +424,15 @@ class RegimeSummary:
     """(metric, mean TNR, mean TPR) over seeds, best TNR first (a metric without any TNR last)."""
 
     @property
-    def best(self) -> tuple[str, float | None, float | None]:
-        return self.ranking[0]
+    def best(self) -> tuple[str, float | None, float | None] | None:
+        """(metric, mean TNR, mean TPR) of the best metric; None when no metric has a TNR here
+        (no environment of the regime has an inaccurate action)."""
+        return self.ranking[0] if self.ranking and self.ranking[0][1] is not None else None
+
+    @property
+    def runner_up(self) -> tuple[str, float | None, float | None] | None:
+        """The second metric by mean TNR, if it has one."""
+        return self.ranking[1] if len(self.ranking) > 1 and self.ranking[1][1] is not None else None
 
 
 def summarise(rows: Iterable[Mapping[str, Any]], dims: Iterable[str]) -> list[RegimeSummary]:

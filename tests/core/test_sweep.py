@@ -273,3 +273,11 @@ def test_summary_takes_the_best_mean_tnr_over_seeds_per_regime():
     assert signed.best[0] == "hucb" and signed.best[1] == pytest.approx(0.7) and signed.best[2] == pytest.approx(0.8)
     assert signed.ranking[1][0] == "count" and signed.ranking[1][1] == pytest.approx(0.5)
     assert absolute.best == ("count", 0.2, 0.5) and absolute.ranking[-1] == ("hucb", None, 0.9)
+    assert absolute.runner_up is None  # HUCB has no TNR there
+
+
+def test_a_regime_without_inaccurate_actions_has_no_best_metric():
+    rows = [{"cell": "c", "metric": m, "tnr": None, "tpr": 0.85, "in_force": True, "policy_accuracy": 1.0}
+            for m in ("count", "hucb")]
+    (only,) = summarise(rows, [])
+    assert only.regime == () and only.best is None and only.runner_up is None

@@ -131,16 +131,24 @@ def print_summary(sweep, summary) -> None:
     if not summary:
         console.print("no finished cells: no summary")
         return
-    dims = list(sweep.regime_dims)
-    table = Table(title=f"Best metric per regime: mean TNR over seeds, % (rule in force; sweep {sweep.name})",
-                  box=box.SIMPLE_HEAD, pad_edge=False)
+    # A dimension with one value in every regime is said once, above the table.
+    values = {d: {dict(s.regime).get(d) for s in summary} for d in sweep.regime_dims}
+    same = [d for d in sweep.regime_dims if len(values[d]) == 1]
+    dims = [d for d in sweep.regime_dims if d not in same]
+    if same:
+        console.print("in every cell: " + ", ".join(f"{d}={_value(next(iter(values[d])))}" for d in same))
+    table = Table(title="Best metric per regime (mean over seeds, %)", box=box.SIMPLE_HEAD, pad_edge=False)
     for col in (*dims, "seeds", "accuracy", "best", "TNR", "TPR", "runner-up", "TNR"):
-        table.add_column(col, justify="left" if col in dims or col in ("best", "runner-up") else "right",
-                         no_wrap=True)
+        table.add_column(col, justify="left" if col in dims or col in ("best", "runner-up") else "right")
+    undefined = False
     for s in summary:
-        best = s.ranking[0]
-        second = s.ranking[1] if len(s.ranking) > 1 else ("-", None, None)
-        table.add_row(*(_value(v) for _, v in s.regime), str(s.cells), _pct(s.accuracy),
+        best, second = s.best or ("-", None, None), s.runner_up or ("-", None, None)
+        undefined |= s.best is None
+        point = dict(s.regime)
+        table.add_row(*(_value(point[d]) for d in dims), str(s.cells), _pct(s.accuracy),
                       SHORT.get(best[0], best[0]), _pct(best[1]), _pct(best[2]),
                       SHORT.get(second[0], second[0]), _pct(second[1]))
     console.print(table)
+    console.print("best: the highest mean TNR under the threshold rule in force; accuracy: mean policy accuracy")
+    if undefined:
+        console.print("-: no environment of the regime has an inaccurate action, so no metric has a TNR there")
