@@ -49,7 +49,9 @@ class SweepOutcome:
     where: str = ""
     """Which cluster ran the cells."""
     workers: int = 0
-    """Workers (threads) the cluster offered."""
+    """Workers the cluster offered."""
+    threads: int = 0
+    """Threads over those workers: cells that run at once."""
 
 
 def default_workers() -> int:
@@ -79,8 +81,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         finally:
             client.close()
         return
+    # The scheduler's HTTP server (metrics; a dashboard where bokeh is installed) on a free port of this
+    # machine only: a scheduler started by hand keeps 8787, and nothing listens beyond localhost.
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
                            env={"NUMBA_NUM_THREADS": "1"})
     client = Client(cluster)
     try:
@@ -120,8 +124,8 @@ def _worker_check() -> str:
     return core.__version__
 
 
-def check_workers(client, where: str, wait_s: float = WORKER_WAIT_S) -> int:
-    """Threads the cluster offers, after waiting for a first worker; InputError if none comes or none can run a cell."""
+def check_workers(client, where: str, wait_s: float = WORKER_WAIT_S) -> tuple[int, int]:
+    """(workers, threads) of the cluster once a first worker is there; InputError if none comes or one cannot run a cell."""
     import core
 
     try:
@@ -139,8 +143,8 @@ def check_workers(client, where: str, wait_s: float = WORKER_WAIT_S) -> int:
     if other:
         raise InputError("--scheduler", f"Dask workers run version {', '.join(other)} of this package, "
                          f"this is {core.__version__}; start them from the same environment")
-    info = client.scheduler_info()
-    return sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
+    workers = client.scheduler_info().get("workers", {})
+    return len(workers), sum(w.get("nthreads", 1) for w in workers.values())
 
 
 def run_cells(client, sweep: Sweep, store: ResultStore, cells: list[Cell], outcome: SweepOutcome,
@@ -200,13 +204,14 @@ def run_sweep(sweep: Sweep, out: str | Path, scheduler: str | None = None, worke
     n = min(workers or default_workers(), len(todo))
     with dask_client(scheduler, None if scheduler else n) as (client, where):
         outcome.where = where
-        outcome.workers = check_workers(client, where)
+        outcome.workers, outcome.threads = check_workers(client, where)
         store = ResultStore.open(out, sweep)
         try:
             todo = store.todo()  # as found under the lock
             outcome.done_before = len(sweep.cells) - len(todo)
             if say:
-                say(f"running {len(todo)} cells on {where}")
+                say(f"running {len(todo)} cells on {where}" + ("" if not scheduler else
+                    f" ({_n(outcome.workers, 'worker')}, {_n(outcome.threads, 'thread')})"))
             try:
                 run_cells(client, sweep, store, todo, outcome, progress)
             finally:
@@ -215,6 +220,10 @@ def run_sweep(sweep: Sweep, out: str | Path, scheduler: str | None = None, worke
             store.close()
     outcome.seconds = time.perf_counter() - t0
     return outcome, store
+
+
+def _n(k: int, word: str) -> str:
+    return f"{k} {word}{'' if k == 1 else 's'}"
 
 
 def _plan(sweep: Sweep, store: ResultStore, todo: list[Cell]) -> str:

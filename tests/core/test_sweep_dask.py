@@ -36,7 +36,7 @@ def cluster():
     from distributed import LocalCluster
 
     # Threads in this process: the same scheduler and workers as a cluster of processes, minus their start-up.
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address="127.0.0.1:0",
                       silence_logs=logging.ERROR) as c:
         yield c.scheduler_address
 
@@ -58,7 +58,7 @@ def test_a_sweep_on_a_cluster_gives_every_cell_metric_and_rule_with_every_settin
     out = tmp_path / "r.parquet"
     outcome, _ = run_sweep(sweep, out, scheduler=cluster)
     assert sorted(outcome.ran) == sorted(c.id for c in sweep.cells) and not outcome.failed
-    assert outcome.done_before == 0 and outcome.workers == 2
+    assert outcome.done_before == 0 and (outcome.workers, outcome.threads) == (2, 2)
     rows = read(out)
     by_cell = {c.id: c for c in sweep.cells}
     assert [r["cell"] for r in rows[::len(rows) // 4]] == [c.id for c in sweep.cells]  # grid order
@@ -188,3 +188,17 @@ def test_bad_options_one_line_exit_2(tmp_path, args, needle, capsys, monkeypatch
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1 and "Traceback" not in err
     assert not list(tmp_path.glob("*.parquet")) and not list(tmp_path.glob("*.parts"))
+
+
+def test_a_cluster_without_workers_is_an_error_not_a_wait_forever():
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    from core.errors import InputError
+    from core.sim.sweep_run import check_workers
+
+    with LocalCluster(n_workers=0, processes=False, dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as c:
+        with Client(c) as client:
+            with pytest.raises(InputError, match="no Dask worker joined .* within 0 s; start one with `dask worker"):
+                check_workers(client, "the test scheduler", wait_s=0.3)
