@@ -14,8 +14,8 @@ def register(sub) -> None:
     )
     p.add_argument("sweep", metavar="FILE|NAME", help="sweep YAML file, or the name of a shipped one (smoke, fidelity)")
     p.add_argument("--out", metavar="FILE.parquet", default=None,
-                   help="results table (default: NAME.parquet here, NAME the sweep's name); the CSV goes beside it, "
-                   "finished cells in FILE.parts/")
+                   help="results table (default: NAME.parquet here, NAME the sweep's name); the CSV and a folder of "
+                   "finished cells (NAME.parts/) go beside it")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run on the Dask cluster of this scheduler (e.g. tcp://127.0.0.1:8786) instead of a local one")
     p.add_argument("--workers", type=int, default=None, metavar="N",
