@@ -8,30 +8,12 @@ import numpy as np
 import pytest
 
 from core.sim.config import Settings, TrainConfig
-from core.sim.layout import load_layout
-from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from tui.cli import main
 from tui.demo_app import DemoApp
 from tui.widgets import HeatmapView
 
 SIZE = (160, 50)
 TINY = Settings(train=TrainConfig(episodes=60))
-
-
-@pytest.fixture(autouse=True)
-def _tmp_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
-
-
-@pytest.fixture(scope="module")
-def layout():
-    return load_layout(default_layout_path())
-
-
-@pytest.fixture(scope="module")
-def policy(layout):
-    return train_policy(layout, 3, TINY)
 
 
 async def ready(app, pilot):

@@ -83,6 +83,21 @@ async def test_tlx_refuses_out_of_range_and_missing_answers():
         assert screen.query_one("#tlx-physical", TlxScale).value == 100
 
 
+async def test_tlx_submit_keeps_the_out_of_range_message():
+    # 150 typed, then Ctrl+S: the field's "Enter a whole number" hint used to be
+    # replaced by "Please answer this scale", as if nothing had been typed.
+    app = Host(TlxScreen(1))
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("1", "5", "0")
+        await pilot.press("ctrl+s")
+        await pilot.pause()
+        screen = app.screen
+        mental = screen.query_one("#tlx-mental", TlxScale)
+        physical = screen.query_one("#tlx-physical", TlxScale)
+        assert "whole number from 0 to 100" in str(mental.query_one(".tlx-error").render())
+        assert "Please answer" in str(physical.query_one(".tlx-error").render())
+        assert "Not a whole number from 0 to 100: Mental demand." in screen.error
 
 
 # ---- SUS -------------------------------------------------------------------

@@ -6,23 +6,7 @@ Update after an intended change of the look with
 
 from __future__ import annotations
 
-import pytest
-
-from core.sim.config import Settings, TrainConfig
-from core.sim.layout import load_layout
-from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from tui.demo_app import DemoApp
-
-
-@pytest.fixture(autouse=True)
-def _tmp_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
-
-
-@pytest.fixture(scope="module")
-def policy():
-    return train_policy(load_layout(default_layout_path()), 3, Settings(train=TrainConfig(episodes=60)))
 
 
 async def _settle(pilot):

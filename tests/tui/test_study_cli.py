@@ -12,11 +12,6 @@ from tui.screens.onboarding import OnboardingScreen
 from tui.screens.start import StartScreen
 
 
-@pytest.fixture(autouse=True)
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
-
-
 def args(*argv):
     return build_parser().parse_args(["study", *argv])
 
@@ -53,6 +48,26 @@ def test_only_the_json_record_left_still_blocks(tmp_path, capsys):
     (tmp_path / "P08.json").write_text("{}")
     assert main(["study", "--participant", "P08", "--sessions-dir", str(tmp_path)]) == 2
     assert "already exists" in one_error_line(capsys)
+
+
+def test_participant_id_differing_only_in_case_is_refused(tmp_path, capsys):
+    # P07 played; the experimenter types p07: on Linux that used to start a
+    # second session for participant 7 (on macOS it is the very same file).
+    make_session(tmp_path)
+    assert main(["study", "--participant", "p07", "--sessions-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "differs from p07 only in case" in err[0] and "--resume P07" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["P07.json", "P07.jsonl"]
+
+
+def test_study_config_with_a_setting_twice_is_one_line_error(tmp_path, capsys):
+    cfg = tmp_path / "dup.yaml"
+    cfg.write_text("round_s: 10\npractice_s: 0\nround_s: 20\n")
+    sessions = tmp_path / "sessions"
+    assert main(["study", "--participant", "P11", "--config", str(cfg), "--sessions-dir", str(sessions)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"handover: error: {cfg}:3: duplicate setting 'round_s' (first on line 1)"]
+    assert not sessions.exists()
 
 
 @pytest.mark.parametrize(

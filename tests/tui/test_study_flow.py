@@ -5,16 +5,13 @@ from __future__ import annotations
 import json
 
 import pytest
+from textual.widgets import Static
 
-from core.sim.config import Settings, TrainConfig
-from core.sim.layout import load_layout
-from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from core.study.session import SessionLog, load_session, read_journal, validate_session
 from core.study.config import StudyConfig, condition_order
 from tui.screens.end import EndScreen
 from tui.screens.final_survey import FinalSurveyScreen
-from tui.screens.onboarding import OnboardingScreen, PracticeScreen
+from tui.screens.onboarding import PAGES, OnboardingScreen, PracticeScreen
 from tui.screens.ready import ReadyScreen
 from tui.screens.round import RoundScreen
 from tui.screens.start import StartScreen
@@ -29,19 +26,9 @@ ROUND_S = 2.0
 
 
 @pytest.fixture(scope="module")
-def layout():
-    return load_layout(default_layout_path())
-
-
-@pytest.fixture(scope="module")
-def policy(layout):
+def policy(trained):
     # Few episodes: a poor policy, so the robot-initiated round alarms often.
-    return train_policy(layout, 0, Settings(train=TrainConfig(episodes=200)))
-
-
-@pytest.fixture(autouse=True)
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path / "cache"))
+    return trained(seed=0, episodes=200)
 
 
 def make_app(policy, layout, sessions, participant="P02", clock=None, log=None, **cfg):
@@ -249,3 +236,82 @@ async def test_a_round_waits_on_its_get_ready_screen_until_enter(policy, layout,
         screen = await wait_for(pilot, RoundScreen)
         assert app.session.round_in_progress is not None
         assert screen.now() == 0.0 and screen.engine.stats.robot_actions == 0
+
+
+async def test_timed_practice_is_not_announced_as_untimed(layout, trained, tmp_path):
+    # practice_s: 5 used to be introduced as "a practice without a time limit"
+    # and bannered "(no time limit ...)" while the status bar counted down.
+    policy = trained(seed=0, episodes=60)
+    app = StudyApp(config=StudyConfig(round_s=2.0, practice_s=5.0, episodes=60), layout=layout, participant="P03",
+                   condition_order=condition_order("P03"), sessions_dir=tmp_path, policy=policy,
+                   clock=lambda: 1000.0, autotick=False, log_options={"durable": False})
+    async with app.run_test(size=(160, 50)) as pilot:
+        for _ in range(50):
+            await pilot.pause()
+            if isinstance(app.screen, StartScreen) and app.screen.ready:
+                break
+        await pilot.press("enter")
+        for _ in range(len(PAGES) - 1):
+            await pilot.press("enter")
+        await pilot.pause()
+        assert isinstance(app.screen, OnboardingScreen)
+        page = str(app.screen.query_one("#onboarding-page", Static).render())
+        assert "practice of 5 seconds" in page and "without a time limit" not in page
+        robot_page = PAGES[1][1]
+        assert "◆ has an arrow" not in robot_page
+        await pilot.press("enter")
+        for _ in range(50):
+            await pilot.pause()
+            if isinstance(app.screen, PracticeScreen):
+                break
+        banner = app.screen._banner_text()
+        assert "5 s" in banner and "no time limit" not in banner
+
+
+async def test_round_clock_holds_while_the_terminal_is_too_small(layout, trained, tmp_path):
+    # Shrinking the terminal mid-round hid the round behind "terminal too
+    # small" while its clock, the robot and the alarms ran on unseen.
+    clock = FakeClock()
+    policy = trained(seed=0, episodes=60)
+    app = StudyApp(config=StudyConfig(round_s=10.0, episodes=60), layout=layout, participant="P04",
+                   condition_order=["human", "robot"], sessions_dir=tmp_path, policy=policy,
+                   clock=clock, autotick=False, log_options={"durable": False})
+    async with app.run_test(size=(160, 50)) as pilot:
+        await to_practice(pilot)
+        await pilot.press("n")  # end the practice
+        screen = await wait_for(pilot, RoundScreen)
+        assert type(screen) is RoundScreen
+        clock.t += 2.0
+        screen.tick()
+        assert screen.engine.t == 2.0
+        await pilot.resize_terminal(100, 30)
+        await pilot.pause()
+        assert screen.view.too_small
+        actions = screen.engine.stats.robot_actions
+        for _ in range(5):
+            clock.t += 1.0
+            screen.tick()
+        assert screen.engine.t == 2.0 and screen.engine.stats.robot_actions == actions
+        assert "too small" in str(screen.query_one("#round-banner", Static).render())
+        await pilot.resize_terminal(160, 50)
+        await pilot.pause()
+        clock.t += 1.0
+        screen.tick()
+        assert screen.engine.t == 3.0 and screen.holds == 1
+    kinds = [line.split('"kind":"')[1].split('"')[0] for line in (tmp_path / "P04.jsonl").read_text().splitlines()]
+    assert "round_hold" in kinds and "round_hold_end" in kinds
+
+
+async def test_round_banner_wraps_instead_of_cutting_the_keys_off(layout, trained, tmp_path):
+    # --no-heatmap at 80x24: the practice banner was one line, cut after
+    # "c: switch condition) ·", so the condition's keys were never shown.
+    policy = trained(seed=0, episodes=60)
+    app = StudyApp(config=StudyConfig(round_s=2.0, episodes=60), layout=layout, participant="P06",
+                   condition_order=["human", "robot"], sessions_dir=tmp_path, policy=policy, show_heatmap=False,
+                   clock=lambda: 1000.0, autotick=False, log_options={"durable": False})
+    async with app.run_test(size=(80, 24)) as pilot:
+        screen = await to_practice(pilot)
+        banner = screen.query_one("#round-banner", Static)
+        assert banner.size.height >= 2
+        assert not screen.view.too_small
+        assert "hands it back" in str(banner.render())

@@ -13,17 +13,10 @@ from core.sim.config import Settings, TrainConfig
 from core.study.controllers import make_controller
 from core.sim.layout import load_layout
 from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from core.study.round import RoundConfig, RoundEngine
 from tui.widgets import CardBoard, GridView, HeatmapView, SupervisionView
 from tui.widgets.heatmap import FLAGGED
 from tui.widgets.supervision import WIDGETS_TCSS
-
-
-@pytest.fixture(scope="module")
-def policy():
-    # A tiny training run: the widgets only need the arrays' shapes and ranks.
-    return train_policy(load_layout(default_layout_path()), 3, Settings(train=TrainConfig(episodes=60)))
 
 
 class Host(App):
@@ -112,6 +105,23 @@ async def test_grid_shows_robot_control_and_alarm(policy):
         lines = grid.line_text()
         assert "HUMAN" in lines[0]
         assert "HELP" in lines[1]
+
+
+@pytest.mark.parametrize("size", [(120, 40), (110, 32), (160, 50)])
+async def test_alarm_banner_keeps_act_once_on_narrow_grid(policy, size):
+    # At 120x40 the maze is drawn two columns a cell (26 wide): the full
+    # banner used to be cut to "⚠ HELP: robot unsure, act", losing the instruction.
+    ctl = make_controller("robot", unconfident=policy.evaluable.copy())
+    app = Host(policy, ctl)
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        view = app.query_one(SupervisionView)
+        view.step()
+        await pilot.pause()
+        assert app.engine.alarm_active
+        grid = app.query_one(GridView)
+        banner = grid.render_line(1).text
+        assert "HELP" in banner and "act once" in banner, banner
 
 
 async def test_card_click_and_keys_flip(policy):

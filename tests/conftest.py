@@ -1,0 +1,43 @@
+"""Fixtures of the whole suite: a private policy cache for every test, the default layout, trained policies."""
+
+from __future__ import annotations
+
+import pytest
+
+from core.resources import default_layout_path
+from core.sim.config import Settings, TrainConfig
+from core.sim.layout import load_layout
+from core.sim.policyfile import train_policy
+
+
+@pytest.fixture(autouse=True)
+def policy_cache(tmp_path_factory, monkeypatch):
+    """An empty policy cache folder of this test's own ($HANDOVER_CACHE): no test reads or writes the user's.
+
+    It lies outside `tmp_path`, so tests that list their `tmp_path` never see it.
+    """
+    cache = tmp_path_factory.mktemp("cache")
+    monkeypatch.setenv("HANDOVER_CACHE", str(cache))
+    return cache
+
+
+@pytest.fixture(scope="session")
+def layout():
+    """The shipped default layout (the paper's maze)."""
+    return load_layout(default_layout_path())
+
+
+@pytest.fixture(scope="session")
+def trained(layout):
+    """`trained(seed, episodes)`: a policy on the default layout, trained once per session for each pair.
+
+    Nothing changes a policy once trained, so tests can share one; the same seed trains the same policy anyway.
+    """
+    policies = {}
+
+    def trained(seed: int, episodes: int):
+        if (seed, episodes) not in policies:
+            policies[seed, episodes] = train_policy(layout, seed, Settings(train=TrainConfig(episodes=episodes)))
+        return policies[seed, episodes]
+
+    return trained
