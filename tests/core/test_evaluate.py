@@ -66,6 +66,15 @@ def test_accuracy_counts_traps_loops_and_horizon():
     assert not rollout_accuracy(world, [env], fwd, 1)[0, world.state(0, 0, 2)]  # two actions needed
 
 
+def test_huge_horizon_is_capped_at_the_state_count():
+    layout = default_layout()
+    world = World(layout)
+    envs = draw_envs(layout, 2, np.random.default_rng(0))
+    actions = np.random.default_rng(1).integers(0, 3, size=(2, world.n_states))
+    big = rollout_accuracy(world, envs, actions, 10**15)  # would never finish uncapped
+    assert np.array_equal(big, rollout_accuracy(world, envs, actions, world.n_states))
+
+
 def test_trigger_flags_ceil_fraction_ties_by_index():
     scores = np.array([5.0, 1.0, 1.0, 1.0, 9.0, -2.0, 7.0])
     ev = np.array([True, True, True, True, True, False, True])
@@ -149,6 +158,20 @@ def test_protocol_is_deterministic_and_chunking_invariant(small_results):
     for name, m in small_results["metrics"].items():
         assert again["metrics"][name]["pooled"] == m["pooled"]
         assert again["metrics"][name]["tnr"] == m["tnr"]
+
+
+def test_results_do_not_depend_on_the_batch_size():
+    # evaluate.chunk (or the automatic batch of a large layout) is a memory
+    # knob: the autonomy rollouts' starts used to be drawn batch by batch.
+    layout = default_layout()
+    base = ["evaluate.envs=5", "train.episodes=150", "evaluate.autonomy_starts=30", "evaluate.seed=4"]
+    runs = []
+    for chunk in (0, 1, 2):
+        r = run_evaluation(layout, settings(*base, f"evaluate.chunk={chunk}"))
+        r.pop("train_seconds"), r.pop("wall_seconds"), r["config"]["evaluate"].pop("chunk")
+        runs.append(r)
+    assert runs[0]["metrics"]["hucb"]["autonomy"] is not None
+    assert runs[0] == runs[1] == runs[2]
 
 
 def test_more_training_raises_accuracy():

@@ -455,6 +455,18 @@ def test_layout_from_dict_rejects_non_mapping():
         layout_from_dict(["S.", ".."], "x.json")
 
 
+def test_folded_map_block_says_to_use_a_literal_block():
+    with pytest.raises(InputError, match=r"map: \|") as exc:
+        parse_layout("name: f\nstart_heading: N\nmap: >\n  ...\n  S..\n", "f.yaml")
+    assert exc.value.line == 3
+
+
+@pytest.mark.parametrize("value, kind", [("2024", "int"), ("2020-01-01", "date"), ("yes", "bool")])
+def test_name_read_as_another_type_suggests_quotes(value, kind):
+    with pytest.raises(InputError, match=f"read as {kind}; put it in quotes"):
+        parse_layout(f"name: {value}\nstart_heading: N\nmap: |\n  ...\n  S..\n", "n.yaml")
+
+
 # --- fuzz: anything at all is a Layout or one InputError line ----------------------------
 
 LAYOUTISH = st.text(alphabet=st.sampled_from(list(".#SGT \t\n\r:|-[]{}'\"#&*!%@`,?NESW\x00\x07é")), max_size=200)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,11 +10,7 @@ import pytest
 from core.analysis import pilot
 from core.analysis.logs import parse_session
 from core.analysis.report import analyze_paths
-from core.sim.config import Settings
 from core.errors import InputError
-from core.sim.layout import load_layout
-from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from core.study.session import validate_session
 from core.study.config import StudyConfig
 
@@ -23,10 +18,9 @@ CFG = StudyConfig(round_s=30.0, episodes=800)
 
 
 @pytest.fixture(scope="module")
-def policy():
+def policy(trained):
     # A short training run: a weak policy, so the robot loops, alarms and gets driven a lot.
-    s = Settings()
-    return train_policy(load_layout(default_layout_path()), 3, replace(s, train=replace(s.train, episodes=800)))
+    return trained(seed=3, episodes=800)
 
 
 @pytest.fixture(scope="module")

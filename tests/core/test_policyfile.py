@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from core.errors import InputError
-from core.sim.layout import load_layout
+from core.sim.layout import load_layout, parse_layout
 from core.sim.policyfile import cached_policy, load_policy, save_policy, train_policy
 from core.resources import layouts_dir
 
@@ -14,8 +14,8 @@ from engine_helpers import default_layout, settings
 
 
 @pytest.fixture(scope="module")
-def policy():
-    return train_policy(default_layout(), 4, settings("train.episodes=800"))
+def policy(trained):
+    return trained(seed=4, episodes=800)
 
 
 def test_round_trip(tmp_path, policy):
@@ -76,6 +76,19 @@ def test_missing_file_refused(tmp_path):
         load_policy(tmp_path / "nope.npz")
 
 
+@pytest.mark.parametrize("name", ['"#1"', '"yes"', '"2024"', "maze:one"])
+def test_policy_round_trips_names_yaml_would_retype(name, tmp_path):
+    layout = parse_layout(f"name: {name}\nstart_heading: E\nmap: |\n  ....\n  S..#\n", "n.yaml")
+    path = save_policy(train_policy(layout, 0, settings("train.episodes=20")), tmp_path / "p.npz")
+    loaded = load_policy(path, layout)
+    assert loaded.layout.name == layout.name
+
+
+def test_policy_directory_is_named_clearly(tmp_path):
+    with pytest.raises(InputError, match="is a directory, not a policy file"):
+        load_policy(tmp_path)
+
+
 def test_cache_trains_once(tmp_path):
     st = settings("train.episodes=200")
     a = cached_policy(default_layout(), 1, st, cache=tmp_path)
@@ -86,3 +99,11 @@ def test_cache_trains_once(tmp_path):
     assert b.sha256 == a.sha256 and files[0].stat().st_mtime_ns == mtime
     c = cached_policy(default_layout(), 2, st, cache=tmp_path)
     assert c.sha256 != a.sha256 and len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_policy_cache_stays_inside_its_folder(tmp_path):
+    layout = parse_layout("name: ../../escape\nstart_heading: N\nmap: |\n  ...\n  S..\n", "e.yaml")
+    cache = tmp_path / "a" / "b" / "cache"
+    cached_policy(layout, 0, settings("train.episodes=10"), cache=cache)
+    written = [p for p in tmp_path.rglob("*.npz")]
+    assert len(written) == 1 and written[0].parent == cache

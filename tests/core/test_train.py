@@ -1,9 +1,11 @@
-"""Q-learning kernel: compiled == interpreted, determinism, bookkeeping invariants."""
+"""Q-learning kernel: compiled == interpreted, determinism, bookkeeping invariants, the table-memory check."""
 
 import numpy as np
 import pytest
 
-from core.sim.train import TrainedTables, train_batch, train_env_reference
+from core.errors import InputError
+from core.sim.layout import parse_layout
+from core.sim.train import TrainedTables, check_table_memory, train_batch, train_env_reference
 from core.sim.world import World, draw_envs
 
 from engine_helpers import default_layout, settings, tiny_layout
@@ -82,6 +84,14 @@ def test_fixed_start_visits_the_start_every_episode():
     _, _, t = _train(layout, 1, 0, "train.episodes=50", "train.start=fixed")
     start = world.state(*layout.start, layout.start_heading)
     assert t.visits[0, start] == 50
+
+
+def test_tables_too_big_for_memory_are_refused_up_front():
+    rows = "\n".join("  " + "." * 256 for _ in range(255)) + "\n  S" + "." * 255
+    layout = parse_layout(f"name: huge\nstart_heading: N\nmap: |\n{rows}\n", "huge.yaml")
+    with pytest.raises(InputError, match="GiB") as exc:
+        check_table_memory(World(layout), settings("hucb.history=1000"))
+    assert str(exc.value).startswith("huge.yaml: ")
 
 
 def test_progress_reaches_total():
