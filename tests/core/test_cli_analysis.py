@@ -1,12 +1,17 @@
-"""`handover pilot`, `analyze` and `power` end to end, in-process through the CLI."""
+"""`handover pilot`, `analyze` and `power` end to end, in-process through the CLI, and their refusals."""
 
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
+from core.analysis import logs as analysis
+from core.errors import InputError
 from tui.cli import main
+
+from analysis_helpers import make_log, write_study
 
 FAST = ["--set", "round_s=20", "--set", "episodes=600"]
 
@@ -22,6 +27,15 @@ def pilot_dir(tmp_path_factory):
     finally:
         mp.undo()
     return d
+
+
+def one_line_error(err: str, *needles: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("handover: error: "), err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
 
 
 def test_pilot_then_analyze_writes_report_and_figures(pilot_dir, tmp_path, capsys):
@@ -83,6 +97,153 @@ def test_skip_bad_names_the_file_and_goes_on(pilot_dir, tmp_path, capsys):
     assert rc == 0
     assert "skipped bad file" in text and "broken.json" in text
     assert json.loads(out.read_text())["sessions"] == 4
+
+
+# Logs from outside the repo: each test below pins a crash, data silently left out, or a log overwritten.
+
+def test_integer_of_thousands_of_digits_is_a_refusal_not_a_crash(tmp_path, capsys):
+    log = json.dumps(make_log("P01")).replace('"targets_found": 24', '"targets_found": 1' + "0" * 5000, 1)
+    bad = tmp_path / "huge.json"
+    bad.write_text(log)
+    with pytest.raises(InputError, match="huge.json: not a usable session log"):
+        analysis.load_session(bad)
+    assert main(["analyze", str(bad)]) == 2
+    one_line_error(capsys.readouterr().err, str(bad))
+    # and --skip-bad goes on past it
+    write_study(tmp_path, n=3)
+    assert main(["analyze", str(tmp_path), "--skip-bad"]) == 0
+    assert "skipped bad file: " + str(bad) in capsys.readouterr().out
+
+
+def test_device_is_not_called_missing(capsys):
+    assert main(["analyze", "/dev/null"]) == 2
+    one_line_error(capsys.readouterr().err, "/dev/null", "not a regular file")
+
+
+def test_unreadable_subfolder_is_never_silently_left_out(tmp_path, monkeypatch, capsys):
+    write_study(tmp_path, n=3)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    (locked / "P09.json").write_text(json.dumps(make_log("P09")))
+    real_scandir = os.scandir
+
+    def scandir(path="."):  # what a folder without read permission does (tests may run as root)
+        if os.fspath(path) == os.fspath(locked):
+            raise PermissionError(13, "Permission denied", os.fspath(path))
+        return real_scandir(path)
+
+    monkeypatch.setattr(os, "scandir", scandir)
+    with pytest.raises(InputError, match="locked: cannot read this directory: Permission denied"):
+        analysis.load_sessions([tmp_path])
+    loaded = analysis.load_sessions([tmp_path], skip_bad=True)
+    assert len(loaded.sessions) == 3
+    assert any("locked: cannot read this directory" in s for s in loaded.skipped_bad)
+    with pytest.raises(InputError, match="cannot read this directory"):
+        analysis.load_sessions([locked])
+    assert main(["analyze", str(tmp_path)]) == 2
+    one_line_error(capsys.readouterr().err, "locked")
+
+
+def test_skip_bad_with_nothing_left_names_every_skipped_file(tmp_path, capsys):
+    (tmp_path / "package.json").write_text('{"name": "x"}')
+    (tmp_path / "data.json").write_text("[1, 2]")
+    assert main(["analyze", str(tmp_path), "--skip-bad"]) == 2
+    err = capsys.readouterr().err
+    assert "skipped bad file: " + str(tmp_path / "package.json") in err
+    assert "skipped bad file: " + str(tmp_path / "data.json") in err
+    assert err.strip().splitlines()[-1].startswith("handover: error: ") and "2 bad file(s) skipped" in err
+    assert main(["power", str(tmp_path), "--skip-bad"]) == 2
+    assert "skipped bad file: " + str(tmp_path / "data.json") in capsys.readouterr().err
+
+
+def test_skipped_file_line_is_not_wrapped(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")
+    write_study(tmp_path, n=3)
+    bad = tmp_path / ("a-rather-long-file-name-for-a-broken-session-log-" + "x" * 30 + ".json")
+    bad.write_text('{"schema": 1, "rounds": [')
+    assert main(["analyze", str(tmp_path), "--skip-bad"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("skipped bad file:"))
+    assert str(bad) in line and "truncated JSON" in line
+
+
+def test_out_never_overwrites_a_session_log(tmp_path, capsys):
+    write_study(tmp_path, n=3)
+    target = tmp_path / "P02.json"
+    before = target.read_bytes()
+    assert main(["analyze", str(tmp_path), "--out", str(target)]) == 2
+    one_line_error(capsys.readouterr().err, str(target), "refusing to overwrite")
+    assert target.read_bytes() == before
+    other = tmp_path.parent / f"{tmp_path.name}-copy.json"  # a log that is not among the inputs
+    other.write_bytes(before)
+    assert main(["analyze", str(tmp_path / "P01.json"), "--out", str(other)]) == 2
+    assert "holds a session log" in capsys.readouterr().err
+    assert other.read_bytes() == before
+
+
+def test_report_in_the_sessions_folder_is_left_out_next_time(tmp_path, capsys):
+    write_study(tmp_path, n=3)
+    out = tmp_path / "report.json"
+    assert main(["analyze", str(tmp_path), "--out", str(out)]) == 0
+    first = json.loads(out.read_text())
+    assert main(["analyze", str(tmp_path), "--out", str(out)]) == 0  # overwriting its own report is fine
+    text = capsys.readouterr().out
+    assert "left out analysis report: " + str(out) in text
+    assert json.loads(out.read_text())["sessions"] == first["sessions"] == 3
+
+
+@pytest.mark.parametrize("opt", ["--out", "--plots"])
+def test_unwritable_outputs_are_one_line_errors(tmp_path, capsys, opt):
+    write_study(tmp_path, n=3)
+    blocker = tmp_path.parent / f"{tmp_path.name}-plain-file"
+    blocker.write_text("x")
+    target = blocker / "r.json" if opt == "--out" else blocker
+    assert main(["analyze", str(tmp_path), opt, str(target)]) == 2
+    one_line_error(capsys.readouterr().err, str(blocker))
+
+
+def test_a_bad_plots_folder_leaves_no_report_behind(tmp_path, capsys):
+    (tmp_path / "s").mkdir()
+    write_study(tmp_path / "s", n=3)
+    blocker = tmp_path / "plain-file"
+    blocker.write_text("x")
+    report = tmp_path / "report.json"
+    assert main(["analyze", str(tmp_path / "s"), "--out", str(report), "--plots", str(blocker / "figs")]) == 2
+    one_line_error(capsys.readouterr().err, str(blocker))
+    assert not report.exists()
+
+
+def test_out_is_a_directory(tmp_path, capsys):
+    write_study(tmp_path, n=3)
+    assert main(["analyze", str(tmp_path / "P01.json"), "--out", str(tmp_path)]) == 2
+    one_line_error(capsys.readouterr().err, "is a directory")
+
+
+def test_report_is_written_even_if_stdout_is_closed(tmp_path, monkeypatch):
+    write_study(tmp_path, n=3)
+    from tui.commands import analyze as cmd
+
+    def closed(*a, **k):  # `handover analyze ... --out r.json | head -1`
+        raise BrokenPipeError
+
+    monkeypatch.setattr(cmd, "print_report", closed)
+    out = tmp_path.parent / f"{tmp_path.name}-r.json"
+    assert main(["analyze", str(tmp_path), "--out", str(out)]) == 1
+    assert json.loads(out.read_text())["sessions"] == 3
+
+
+def test_power_table_fits_80_columns(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")
+    for i in range(6):  # SUS lower under robot-initiated handover: H3 is "never"
+        log = make_log(f"P{i + 1:02d}", robot=(20 + i, 18, 40.0 + i, 60.0 + 2.5 * (i % 3)),
+                       human=(18 + i % 4, 17, 55.0 - i % 2, 75.0 + 2.5 * (i % 2)))
+        (tmp_path / f"P{i + 1:02d}.json").write_text(json.dumps(log))
+    assert main(["power", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "never" in out
+    rows = [ln for ln in out.splitlines() if ln.startswith("│")]
+    assert len(rows) == 4 and all(r.startswith("│ H") for r in rows)  # one line per hypothesis, nothing wrapped
+    assert all(len(ln) <= 80 for ln in out.splitlines())
 
 
 def test_missing_path_and_bad_arguments(tmp_path, capsys):

@@ -100,6 +100,17 @@ def test_never_overwrites(policy, logs):
         pilot.run_pilot(2, policy, CFG, seed=11, sessions_dir=d)
 
 
+def test_pilot_refuses_the_same_simulated_people_at_another_id_width(tmp_path):
+    from core.analysis.pilot import run_pilot
+
+    (tmp_path / "SIM001.json").write_text("{}")  # participant 1 of an earlier 100-participant run
+    with pytest.raises(InputError, match="already holds session SIM001"):
+        run_pilot(12, policy=None, cfg=None, seed=1, sessions_dir=tmp_path)  # would write SIM01
+    (tmp_path / "SIM001.json").rename(tmp_path / "SIM013.json")  # outside 1..12: no clash, the check passes
+    with pytest.raises(AttributeError):  # ... and it goes on to use the (missing) policy
+        run_pilot(12, policy=None, cfg=None, seed=1, sessions_dir=tmp_path)
+
+
 def test_analysis_leaves_pilots_out_unless_asked(logs):
     d, _ = logs
     with pytest.raises(InputError, match="4 pilot log"):

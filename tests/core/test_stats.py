@@ -100,6 +100,34 @@ def test_degenerate_samples():
     assert math.isnan(stats.welch_t([1, 1], [1, 1]).p)
 
 
+TLX_LIKE = [29.166666666666668, 41.666666666666664, 35.833333333333336, 48.333333333333336, 30.0,
+            44.166666666666664]
+
+
+def test_constant_difference_up_to_rounding_is_treated_as_constant():
+    robot = [x + 10 / 6 * 3 for x in TLX_LIKE]  # "+5", with last-bit rounding in each difference
+    assert len({r - h for r, h in zip(robot, TLX_LIKE)}) > 1  # the premise: not exactly constant
+    c = stats.compare(robot, TLX_LIKE, robot, TLX_LIKE, "greater")
+    # Before: t ~ 8e15, d_z ~ 3e15, n_for_80_power = 4 from a rounding error.
+    assert c.paired.t == math.inf and c.paired.p == 0.0 and c.paired.df == 5
+    assert math.isnan(c.dz) and c.n_for_80_power is None
+    same = stats.compare(TLX_LIKE, TLX_LIKE, TLX_LIKE, TLX_LIKE, "less")
+    assert math.isnan(same.paired.t) and math.isnan(same.paired.p)
+    # ... the exact-constant case agrees with it
+    exact = stats.compare([20.0] * 4, [17.0] * 4, [20.0] * 4, [17.0] * 4, "greater")
+    assert exact.paired.t == math.inf and exact.paired.p == 0.0 and math.isnan(exact.dz)
+
+
+def test_small_real_spread_is_still_tested():
+    from scipy import stats as ss
+
+    a, b = [5.0, 5.0, 5.001, 5.0], [0.0, 0.0, 0.0, 0.0]
+    r = stats.paired_t(a, b, "greater")
+    ref = ss.ttest_rel(a, b, alternative="greater")
+    assert math.isfinite(r.t) and r.t == pytest.approx(ref.statistic) and r.p == pytest.approx(ref.pvalue)
+    assert stats.cohens_dz(a, b) == pytest.approx(5.00025 / 0.0005)
+
+
 def test_compare_bundles_everything():
     c = stats.compare(ROBOT, HUMAN, ROBOT, HUMAN, "greater")
     assert c.n_pairs == 7
