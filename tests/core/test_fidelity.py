@@ -8,9 +8,9 @@ the protocol 0.4-1 s once the compiled kernel is cached; both fixtures together 
     TNR  HUCB 84.3  CD 72.3  Gauss. CD 27.4  count 5.1   (the paper: HUCB > CD > GCD > count)
     with hucb.score=absolute, the paper's literal |Q - UCB|: HUCB 0.0, last
 
-The tests assert only what the paper claims and docs/fidelity.md (`benchmarks/fidelity.py`, 200
-environments, three seeds) reports for every seed: the ranking, and an accuracy near the paper's;
-not these exact values.
+The tests assert only what the paper claims and what docs/method.md, "Fidelity" reports for every
+seed measured there (200 environments; `benchmarks/fidelity.py`): the ranking, and an accuracy near
+the paper's; not these exact values.
 """
 
 import pytest
