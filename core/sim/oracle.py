@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.sim.world import REWARD_GOAL, REWARD_STEP, REWARD_TRAP, EnvSpec, World
+from core.sim.world import EnvSpec, World
 
 UNREACHABLE = -1
 
@@ -83,12 +83,7 @@ def shortest_paths(world: World, envs: list[EnvSpec]) -> tuple[np.ndarray, np.nd
 
 def value_iteration(world: World, env: EnvSpec, gamma: float = 0.95, tol: float = 1e-10) -> np.ndarray:
     """(S, 3) optimal Q on the true dynamics (for tests and reference)."""
-    goal, trap = terminal_cells(world, [env])
-    cell_next = world.cell_of[world.next_state]
-    hit_goal = cell_next == goal[0]
-    hit_trap = cell_next == trap[0]
-    reward = np.where(hit_goal, REWARD_GOAL, np.where(hit_trap, REWARD_TRAP, REWARD_STEP))
-    terminal = hit_goal | hit_trap
+    reward, terminal = world.reward_table(env)
     q = np.zeros((world.n_states, 3))
     for _ in range(10_000):
         v = q.max(axis=1)

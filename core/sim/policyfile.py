@@ -28,7 +28,7 @@ from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
 from core.sim.train import train_batch
 from core.sim.trigger import unconfident_states
-from core.sim.world import EnvSpec, World, draw_envs
+from core.sim.world import EnvSpec, World, env_for_seed  # env_for_seed: also importable from here
 
 POLICY_SCHEMA = 1
 _ARRAYS = ("q", "actions", "evaluable", "accurate", "optimal", "distance")
@@ -95,14 +95,6 @@ def _digest(layout: Layout, env: EnvSpec, arrays: dict[str, np.ndarray]) -> str:
         h.update(name.encode())
         h.update(np.ascontiguousarray(arrays[name]).tobytes())
     return h.hexdigest()
-
-
-def env_for_seed(layout: Layout, seed: int) -> tuple[EnvSpec, np.random.Generator]:
-    """The environment a (layout, seed) pair trains on, and the Generator for the rest."""
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise InputError("--seed", f"must be a whole number >= 0, got {seed!r}")
-    env_rng, rest = np.random.default_rng(seed).spawn(2)
-    return draw_envs(layout, 1, env_rng)[0], rest
 
 
 def train_policy(layout: Layout, seed: int, settings: Settings | None = None,

@@ -16,7 +16,15 @@ oracle, the round engine and the Gymnasium environment all run on it.
 * **Environments.** A layout may fix the goal (the tennis ball) and the
   trap, or leave them to be drawn per environment (`draw_envs`): distinct
   free cells, not the start, kept only where the goal is reachable from the
-  start without entering the trap.
+  start without entering the trap. The environment of a (layout, seed)
+  pair, the one `handover train --seed N` trains on, is `env_for_seed`.
+* **Start.** An episode starts in the layout's start pose (its `S` cell
+  and `start_heading`) or, as in the paper's training (`train.start`), in a
+  state drawn uniformly from the evaluable states: free cells that are
+  neither goal nor trap, any heading (`World.evaluable_mask`).
+* **Observation.** The state index alone: the robot knows its pose; where
+  the goal and the trap are is part of the environment, not of the
+  observation.
 * **Rewards.** `REWARD_GOAL` (+100) for entering the goal cell,
   `REWARD_TRAP` (-100) for entering the trap cell, `REWARD_STEP` (-1) for
   every other action.
@@ -34,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.errors import InputError
 from core.sim.layout import DCOL, DROW, Layout, reachable
 
 ACTIONS = ("L", "R", "F")
@@ -131,6 +140,17 @@ class World:
             cells[self.cell_index(env.trap)] = False
         return cells[self.cell_of]
 
+    def reward_table(self, env: EnvSpec) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) reward and (S, 3) terminal flag of every state and action in one environment.
+
+        The same outcome as `step`, for all pairs at once.
+        """
+        cell_next = self.cell_of[self.next_state]
+        hit_goal = cell_next == self.cell_index(env.goal)
+        hit_trap = (cell_next == self.cell_index(env.trap)) if env.trap is not None else np.zeros_like(hit_goal)
+        reward = np.where(hit_goal, REWARD_GOAL, np.where(hit_trap, REWARD_TRAP, REWARD_STEP))
+        return reward, hit_goal | hit_trap
+
     def step(self, env: EnvSpec, state: int, action: int) -> tuple[int, float, bool, str]:
         """One action in one environment: (next state, reward, done, outcome).
 
@@ -169,3 +189,11 @@ def draw_envs(layout: Layout, n: int, rng: np.random.Generator, max_tries: int =
         if reachable(layout, layout.start, goal, trap):
             envs.append(EnvSpec(goal=goal, trap=trap))
     return envs
+
+
+def env_for_seed(layout: Layout, seed: int) -> tuple[EnvSpec, np.random.Generator]:
+    """The environment a (layout, seed) pair trains on, and the Generator for the rest."""
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise InputError("--seed", f"must be a whole number >= 0, got {seed!r}")
+    env_rng, rest = np.random.default_rng(seed).spawn(2)
+    return draw_envs(layout, 1, env_rng)[0], rest

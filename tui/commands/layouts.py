@@ -136,10 +136,6 @@ def _list() -> int:
     return 2 if bad else 0
 
 
-ARROWS = "↑↗→↘↓↙←↖"
-GLYPHS = {".": "·", "#": "█", "G": "G", "T": "T"}
-
-
 def _can_encode(text: str) -> bool:
     import sys
 
@@ -150,38 +146,18 @@ def _can_encode(text: str) -> bool:
     return True
 
 
-def _ruler(cols: int) -> str:
-    """Column numbers at 1 and every fifth column, each ending above its column."""
-    line = [" "] * cols
-    for c in [0] + list(range(4, cols, 5)):
-        label = str(c + 1)
-        lo = c - len(label) + 1
-        if lo >= 0 and all(ch == " " for ch in line[max(lo - 1, 0) : c + 1]):
-            line[lo : c + 1] = label
-    return "".join(line).rstrip()
-
-
 def _show(name_or_path: str, ascii_only: bool) -> int:
     from core.sim.layout import HEADINGS
+    from core.sim.textmap import ARROWS, GLYPHS, map_lines
 
     layout = _load(name_or_path)
     fancy = not ascii_only and _can_encode(ARROWS + "".join(GLYPHS.values()))
-    sr, sc = layout.start
     print(f"{layout.name} ({layout.source})")
     if layout.description:
         print(layout.description)
     print(_summary(layout))
-    width = len(str(layout.rows))
-    # Column ruler every 5 cells, so a cell named in an error can be found.
-    print(f"{'':>{width + 1}} {_ruler(layout.cols)}")
-    for r, row in enumerate(layout.grid):
-        if fancy:
-            cells = "".join(
-                ARROWS[layout.start_heading] if (r, c) == (sr, sc) else GLYPHS[ch] for c, ch in enumerate(row)
-            )
-        else:
-            cells = row
-        print(f"{r + 1:>{width + 1}} {cells}")
+    for line in map_lines(layout, fancy=fancy):
+        print(line)
     start = ARROWS[layout.start_heading] if fancy else "S"
     free = GLYPHS["."] if fancy else "."
     wall = GLYPHS["#"] if fancy else "#"
