@@ -1,0 +1,228 @@
+"""The world as a Gymnasium environment: ``confidence_handover/HandoverGrid-v0``.
+
+The only module of `core` that imports gymnasium at module level; importing
+it registers the id (`core.sim.registration`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from core.errors import InputError, shown
+from core.sim.layout import HEADINGS, Layout, layout_from_dict, load_named_layout
+from core.sim.registration import register_envs
+from core.sim.textmap import map_lines
+from core.sim.world import ACTIONS, EnvSpec, World, draw_envs, env_for_seed
+
+START_MODES = ("fixed", "random")
+"""Values of the `start` keyword."""
+RESET_OPTIONS = ("state",)
+"""Keys `reset(options=...)` accepts."""
+
+Cell = tuple[int, int]
+
+
+class HandoverGridEnv(gymnasium.Env):
+    """The paper's grid world, in Gymnasium's toy-text style.
+
+    The MDP is the one `core.sim.world` describes (states, actions, rewards,
+    episode end, start, environments); this class runs it on the engine's own
+    tables, built once per environment: `transitions` is
+    `World.next_state`, and `rewards` and `terminals` come from
+    `World.reward_table`.
+
+    * **Observation space** ``Discrete(rows * cols * 8)``: the state index
+      ``(row * cols + col) * 8 + heading`` (obstacle cells are in the
+      numbering but never observed). **Action space** ``Discrete(3)``:
+      ``0 = L``, ``1 = R``, ``2 = F``.
+    * **Episode end.** `terminated` when the robot enters the goal or the
+      trap; `truncated` comes from Gymnasium's TimeLimit wrapper, which
+      `gymnasium.make` adds at ``max_episode_steps`` (registered as 100,
+      the paper's `train.max_steps`); constructed directly, the class never
+      truncates.
+    * **Goal and trap.** The layout's own `G`/`T` cells, else the `goal=` /
+      `trap=` keywords (0-based (row, col), as if written into the map, and
+      validated the same way), else drawn from the seed: ``reset(seed=k)``
+      draws the environment ``handover train --seed k`` trains on
+      (`core.sim.world.env_for_seed`), and unseeded resets keep it, so
+      one seed is one MDP for the learner. A first reset without a seed
+      draws from Gymnasium's entropy-seeded generator.
+    * **Start.** ``start="fixed"`` (default): the layout's start pose;
+      ``start="random"``: a uniformly drawn evaluable state, from
+      `self.np_random`, as in the paper's training.
+      ``reset(options={"state": s})`` starts in evaluable state `s`.
+    * **info** ``{"pose": (row, col, heading), "goal": (row, col),
+      "trap": (row, col), "outcome": "start" | "move" | "goal" | "trap"}``.
+    * **render_mode** ``"ansi"``: the map as ``handover layouts show``
+      draws it (rows and columns numbered from 1), the robot as an arrow.
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        layout: str | Path | Layout | None = None,
+        goal: Cell | None = None,
+        trap: Cell | None = None,
+        start: str = "fixed",
+        render_mode: str | None = None,
+    ):
+        base = _as_layout(layout)
+        if start not in START_MODES:
+            raise InputError("start", f"must be {' or '.join(map(repr, START_MODES))}, got {shown(start)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InputError("render_mode", f"must be None or 'ansi', got {shown(render_mode)}")
+        self.layout = _with_cells(base, goal, trap)
+        """The layout, with the `goal=`/`trap=` keywords written into its map."""
+        self.world = World(self.layout)
+        """The engine's tables of the layout."""
+        self.start_mode = start
+        self.render_mode = render_mode
+        self.observation_space = spaces.Discrete(self.world.n_states)
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.transitions = self.world.next_state
+        """(S, 3) next state of every state and action (the engine's table, shared)."""
+        self.start_state = self.world.state(*self.layout.start, self.layout.start_heading)
+        """The layout's start pose as a state."""
+        self.rewards: np.ndarray | None = None
+        """(S, 3) reward of every state and action in the current environment."""
+        self.terminals: np.ndarray | None = None
+        """(S, 3) True where the action enters the goal or the trap."""
+        self.engine_env: EnvSpec | None = None
+        """Goal and trap of the current environment (None until the first reset of a drawing layout)."""
+        self.s: int | None = None
+        """The current state (None before the first reset)."""
+        self._starts = np.empty(0, dtype=np.int64)
+        self._evaluable = np.zeros(self.world.n_states, dtype=bool)
+        self._outcome = "start"
+        self._draws = self.layout.goal is None or self.layout.trap is None
+        if not self._draws:
+            self._use(EnvSpec(goal=self.layout.goal, trap=self.layout.trap))
+
+    # --- the environment ------------------------------------------------------------
+
+    def _use(self, env: EnvSpec) -> None:
+        self.engine_env = env
+        self.rewards, self.terminals = self.world.reward_table(env)
+        self._evaluable = self.world.evaluable_mask(env)
+        self._starts = np.flatnonzero(self._evaluable)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self._draws and seed is not None:
+            self._use(env_for_seed(self.layout, seed)[0])
+        elif self.engine_env is None:
+            self._use(draw_envs(self.layout, 1, self.np_random)[0])
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise InputError("options", f"unknown key {shown(unknown[0])} (known: {', '.join(RESET_OPTIONS)})")
+        if "state" in options:
+            self.s = self._evaluable_state(options["state"])
+        elif self.start_mode == "random":
+            self.s = int(self._starts[self.np_random.integers(self._starts.size)])
+        else:
+            self.s = self.start_state
+        self._outcome = "start"
+        return self.s, self._info()
+
+    def step(self, action):
+        if self.s is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 (L), 1 (R) or 2 (F), got {action!r}")
+        a = int(action)
+        nxt = int(self.transitions[self.s, a])
+        reward = float(self.rewards[self.s, a])
+        terminated = bool(self.terminals[self.s, a])
+        self._outcome = self._outcome_of(nxt) if terminated else "move"
+        self.s = nxt
+        return nxt, reward, terminated, False, self._info()
+
+    def render(self) -> str | None:
+        if self.render_mode != "ansi":
+            return None
+        env = self.engine_env
+        robot = None if self.s is None else self.world.pose(self.s)
+        lines = map_lines(self.layout, robot=robot, goal=env.goal if env else None, trap=env.trap if env else None)
+        if robot is not None:
+            r, c, h = robot
+            lines.append(f"robot row {r + 1} col {c + 1} heading {HEADINGS[h]}; {self._outcome}")
+        return "\n".join(lines) + "\n"
+
+    # --- helpers --------------------------------------------------------------------
+
+    def _outcome_of(self, state: int) -> str:
+        cell = int(self.world.cell_of[state])
+        return "goal" if cell == self.world.cell_index(self.engine_env.goal) else "trap"
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "pose": self.world.pose(self.s),
+            "goal": tuple(self.engine_env.goal),
+            "trap": tuple(self.engine_env.trap) if self.engine_env.trap is not None else None,
+            "outcome": self._outcome,
+        }
+
+    def _evaluable_state(self, value: Any) -> int:
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not 0 <= value < self.world.n_states:
+            raise InputError("options", f"state must be a state index in [0, {self.world.n_states}), got {shown(value)}")
+        if not self._evaluable[value]:
+            r, c, _h = self.world.pose(int(value))
+            raise InputError("options", f"state {int(value)} (row {r}, col {c}) is an obstacle, the goal or the trap")
+        return int(value)
+
+
+def _as_layout(layout: str | Path | Layout | None) -> Layout:
+    """A Layout from a path, a shipped name, a Layout or None (the paper's maze)."""
+    if layout is None or isinstance(layout, (str, Path)):
+        return load_named_layout(layout)
+    if isinstance(layout, Layout):
+        return layout
+    raise InputError("layout", f"must be a layout file, a shipped layout name or a Layout, got {shown(layout)}")
+
+
+def _cell(name: str, value: Any, layout: Layout) -> Cell:
+    ok = (
+        isinstance(value, (tuple, list))
+        and len(value) == 2
+        and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in value)
+    )
+    if not ok:
+        raise InputError(name, f"must be a (row, col) pair of whole numbers, got {shown(value)}")
+    r, c = int(value[0]), int(value[1])
+    if not (0 <= r < layout.rows and 0 <= c < layout.cols):
+        raise InputError(
+            name, f"({r}, {c}) is outside the {layout.rows} x {layout.cols} grid (rows 0..{layout.rows - 1}, "
+            f"cols 0..{layout.cols - 1})"
+        )
+    return r, c
+
+
+def _with_cells(layout: Layout, goal: Any, trap: Any) -> Layout:
+    """The layout with `goal`/`trap` written into its map, validated as a layout file is."""
+    if goal is None and trap is None:
+        return layout
+    grid = [list(row) for row in layout.grid]
+    given = []
+    for name, value, char, fixed in (("goal", goal, "G", layout.goal), ("trap", trap, "T", layout.trap)):
+        if value is None:
+            continue
+        r, c = _cell(name, value, layout)
+        if fixed is not None:
+            raise InputError(name, f"layout {layout.name} fixes the {name} at {fixed}; leave {name}= out")
+        what = {"#": "an obstacle", "S": "the start cell", "G": "the goal", "T": "the trap"}.get(grid[r][c])
+        if what:
+            raise InputError(name, f"({r}, {c}) is {what} of layout {layout.name}")
+        grid[r][c] = char
+        given.append(f"{name}=({r}, {c})")
+    data = dict(layout.to_dict(), map="\n".join("".join(row) for row in grid))
+    return layout_from_dict(data, f"{layout.source} with {', '.join(given)}")
+
+
+register_envs()
