@@ -15,10 +15,11 @@ for its own entry point only:
   to the end, then loads this distribution's ``gymnasium.envs`` entry points
   and calls them, and takes itself out of `sys.meta_path`.
 
-Start-up pays for importing this module only (the standard library's `sys`
-and nothing else); gymnasium, numpy and the environment are imported only
-when a program imports gymnasium itself (the entry point's metadata then
-costs some 20 ms). Importing `core.sim.env` registers too, and
+Start-up pays for importing this module only (it needs nothing beyond
+`sys`); gymnasium, numpy and the environment are imported only when a
+program imports gymnasium itself, which then also reads the entry point's
+metadata and the simulation settings (about 35 ms on top of Gymnasium's own
+200 ms or so, measured on a shared 2-core machine). Importing `core.sim.env` registers too, and
 ``gymnasium.make("core.sim.env:confidence_handover/HandoverGrid-v0")`` (Gymnasium's own
 ``module:id`` form) works where start-up hooks are off (``python -S``).
 Nothing here may raise into an import: a failure is a warning.

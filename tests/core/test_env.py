@@ -347,3 +347,28 @@ def test_only_env_py_imports_gymnasium_at_module_level():
             if any(n.split(".")[0] == "gymnasium" for n in names):
                 offenders.append(str(path.relative_to(CORE)))
     assert sorted(set(offenders)) == ["sim/env.py"]
+
+
+# --- the README's examples are real ---------------------------------------------------
+
+
+def readme_section() -> str:
+    text = (CORE.parent / "README.md").read_text(encoding="utf-8")
+    start = text.index("## The world as a Gymnasium environment")
+    return text[start : text.index("\n## ", start + 1)]
+
+
+def run_python(code: str, tmp_path) -> str:
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_readme_examples_print_what_the_readme_shows(tmp_path):
+    section = readme_section()
+    blocks = section.split("```")
+    code_1, out_1 = blocks[1].removeprefix("python\n"), blocks[3].strip("\n")
+    assert run_python(code_1, tmp_path).rstrip("\n") == out_1
+    code_2 = blocks[5].removeprefix("python\n")
+    first, second = run_python(code_2, tmp_path).splitlines()
+    assert f"prints `{first}` and `{second}`" in section
