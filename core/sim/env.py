@@ -113,15 +113,15 @@ class HandoverGridEnv(gymnasium.Env):
         self._starts = np.flatnonzero(self._evaluable)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        options = dict(options or {})
+        unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
+        if unknown:
+            raise InputError("options", f"unknown key {shown(unknown[0])} (known: {', '.join(RESET_OPTIONS)})")
         super().reset(seed=seed)
         if self._draws and seed is not None:
             self._use(env_for_seed(self.layout, seed)[0])
         elif self.engine_env is None:
             self._use(draw_envs(self.layout, 1, self.np_random)[0])
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise InputError("options", f"unknown key {shown(unknown[0])} (known: {', '.join(RESET_OPTIONS)})")
         if "state" in options:
             self.s = self._evaluable_state(options["state"])
         elif self.start_mode == "random":
@@ -155,7 +155,7 @@ class HandoverGridEnv(gymnasium.Env):
             lines.append(f"robot row {r + 1} col {c + 1} heading {HEADINGS[h]}; {self._outcome}")
         return "\n".join(lines) + "\n"
 
-    # --- helpers --------------------------------------------------------------------
+    # --- internals ------------------------------------------------------------------
 
     def _outcome_of(self, state: int) -> str:
         cell = int(self.world.cell_of[state])
@@ -174,7 +174,9 @@ class HandoverGridEnv(gymnasium.Env):
             raise InputError("options", f"state must be a state index in [0, {self.world.n_states}), got {shown(value)}")
         if not self._evaluable[value]:
             r, c, _h = self.world.pose(int(value))
-            raise InputError("options", f"state {int(value)} (row {r}, col {c}) is an obstacle, the goal or the trap")
+            what = "the goal" if (r, c) == self.engine_env.goal else "the trap" if (r, c) == self.engine_env.trap \
+                else "an obstacle"
+            raise InputError("options", f"state {int(value)} is on ({r}, {c}), {what}; start on a free cell")
         return int(value)
 
 

@@ -281,8 +281,12 @@ def test_bad_reset_options():
     with pytest.raises(InputError, match=r"options: unknown key 'start' \(known: state\)"):
         env.reset(options={"start": 3})
     obstacle = state_index(1, 2, 0, 12)
-    with pytest.raises(InputError, match=rf"options: state {obstacle} \(row 1, col 2\) is an obstacle, the goal or the trap"):
+    with pytest.raises(InputError, match=rf"options: state {obstacle} is on \(1, 2\), an obstacle; start on a free cell"):
         env.reset(options={"state": obstacle})
+    goal = env.unwrapped.engine_env.goal
+    on_goal = state_index(*goal, 0, 12)
+    with pytest.raises(InputError, match=rf"options: state {on_goal} is on \({goal[0]}, {goal[1]}\), the goal"):
+        env.reset(options={"state": on_goal})
     with pytest.raises(InputError, match=r"options: state must be a state index in \[0, 480\), got 480"):
         env.reset(options={"state": 480})
 
