@@ -155,3 +155,29 @@ def write_json(path: str | Path, data, kind: str, indent: int | None = None) -> 
     text = json.dumps(data, indent=indent, separators=separators, allow_nan=False, default=json_default,
                       ensure_ascii=False)
     return write_output(path, (text + "\n").encode("utf-8"), kind)
+
+
+def temporary_path(path: str | Path) -> Path:
+    """A hidden temporary name beside `path`, for a file written in pieces and then `commit_temporary`'d."""
+    import os
+
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def commit_temporary(tmp: str | Path, path: str | Path, kind: str) -> Path:
+    """Move a finished temporary file into place atomically (fsync, rename, sync the folder), or InputError."""
+    import os
+
+    tmp, path = Path(tmp), Path(path)
+    try:
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(path, f"cannot write the {kind} ({exc.strerror or exc})") from None
+    _fsync_dir(path.parent)
+    return path

@@ -111,18 +111,24 @@ def build_report(sessions: list[SessionRecord], files: list[str], pilot_included
 def analyze_paths(paths: list[str | Path], include_pilot: bool = False, skip_bad: bool = False):
     """Load and analyse: (report dict, LoadResult). InputError when nothing is left to analyse."""
     loaded = load_sessions(paths, include_pilot=include_pilot, skip_bad=skip_bad)
-    if not loaded.sessions:
-        why = []
-        if loaded.skipped_pilot:
-            why.append(f"{len(loaded.skipped_pilot)} pilot log(s) left out (add --include-pilot to use them)")
-        if loaded.skipped_bad:
-            why.append(f"{len(loaded.skipped_bad)} bad file(s) skipped")
-        if loaded.skipped_reports:
-            why.append(f"{len(loaded.skipped_reports)} analysis report(s) left out")
-        where = ", ".join(str(p) for p in paths)
-        raise NoSessionsError(where, "no sessions to analyse" + (": " + "; ".join(why) if why else ""), loaded)
+    require_sessions(loaded, paths, "analyse")
     report = build_report(loaded.sessions, [s.path for s in loaded.sessions], include_pilot)
     return report, loaded
+
+
+def require_sessions(loaded, paths: list[str | Path], verb: str) -> None:
+    """NoSessionsError saying why, when `loaded` holds no session to `verb` (analyse, export)."""
+    if loaded.sessions:
+        return
+    why = []
+    if loaded.skipped_pilot:
+        why.append(f"{len(loaded.skipped_pilot)} pilot log(s) left out (add --include-pilot to use them)")
+    if loaded.skipped_bad:
+        why.append(f"{len(loaded.skipped_bad)} bad file(s) skipped")
+    if loaded.skipped_reports:
+        why.append(f"{len(loaded.skipped_reports)} analysis report(s) left out")
+    where = ", ".join(str(p) for p in paths)
+    raise NoSessionsError(where, f"no sessions to {verb}" + (": " + "; ".join(why) if why else ""), loaded)
 
 
 def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> None:
