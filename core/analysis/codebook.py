@@ -4,7 +4,8 @@
 `codebook.md` / `codebook.json` are generated from the same definitions,
 so the data and its documentation cannot drift apart. Types:
 
-* ``integer``, ``number``, ``boolean`` (``true`` / ``false``),
+* ``integer``, ``number``, ``boolean`` (``TRUE`` / ``FALSE`` in CSV: base R,
+  readr and pandas all read these as booleans),
 * ``string`` (free text), ``category`` (one of ``allowed``; logs written by
   other tools may hold other text there, it is exported as it is),
 * ``datetime`` (ISO-8601 in UTC, to the second),
@@ -95,8 +96,7 @@ class Table:
         """Keyword arguments for `pandas.read_csv` that give every column its type."""
         dtype = {c.name: c.pandas_dtype() for c in self.columns if c.pandas_dtype() is not None}
         dates = [c.name for c in self.columns if c.type == "datetime"]
-        # round_trip: the shortest repr the export writes reads back as the very same float.
-        return {"dtype": dtype, "parse_dates": dates, "float_precision": "round_trip"}
+        return {"dtype": dtype, "parse_dates": dates}
 
     def r_col_types(self) -> str:
         """The readr compact `col_types` string, one letter per column."""
@@ -288,7 +288,7 @@ def codebook_dict(fmt: str = "csv") -> dict[str, Any]:
         "schema": CODEBOOK_SCHEMA,
         "format": fmt,
         "missing": "empty cell" if fmt == "csv" else "null",
-        "booleans": "true / false",
+        "booleans": "TRUE / FALSE" if fmt == "csv" else "boolean",
         "datetimes": "ISO-8601, UTC, to the second",
         "tables": {
             t.name: {
@@ -324,7 +324,7 @@ def codebook_markdown(fmt: str = "csv") -> str:
         "# Codebook of the exported study data",
         "",
         f"Files: {', '.join(f'`{t.name}.{fmt}`' for t in TABLES)}. A missing value is {missing}; booleans are "
-        "`true` / `false`; times are ISO-8601 in UTC, to the second. `robot` names the robot-initiated "
+        "`TRUE` / `FALSE`; times are ISO-8601 in UTC, to the second. `robot` names the robot-initiated "
         "condition, `human` the human-initiated one. A `category` column holds one of the allowed values "
         "(a log written by another tool may hold other text; it is exported as it is). A `json` column holds "
         "a JSON value as text.",
@@ -339,6 +339,9 @@ def codebook_markdown(fmt: str = "csv") -> str:
             "book = json.load(open('codebook.json'))['tables']",
             "rounds = pd.read_csv('rounds.csv', **book['rounds']['pandas_read_csv'])",
             "```",
+            "",
+            "Numbers are written as the shortest text that reads back as the same float; pandas 3 reads them "
+            "exactly, pandas 2 does with `float_precision='round_trip'` added.",
             "",
             "```r",
             "book <- jsonlite::fromJSON('codebook.json')$tables",

@@ -27,7 +27,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from core.analysis.codebook import EVENT_FIELDS, EVENTS, PARTICIPANTS, ROUNDS, TABLES, Column, Table, codebook_json, codebook_markdown
+from core.analysis.codebook import (EVENT_FIELDS, EVENTS, PARTICIPANTS, ROUNDS, TABLES, Column, Table, codebook_json,
+                                    codebook_markdown)
 from core.analysis.logs import LoadResult, SessionRecord, load_sessions, parse_session, read_json
 from core.errors import InputError
 from core.files import commit_temporary, temporary_path
@@ -209,11 +210,12 @@ def event_rows(data: dict) -> Iterator[dict[str, Any]]:
 # ---- writers --------------------------------------------------------------
 
 def csv_cell(v: Any) -> str:
-    """One CSV cell: empty for missing, true/false, the shortest exact repr of a float, ISO-8601 in UTC."""
+    """One CSV cell: empty for missing, the shortest exact repr of a float, ISO-8601 in UTC, and
+    TRUE / FALSE, which base R's read.csv, readr and pandas all read as booleans (base R does not take "true")."""
     if v is None:
         return ""
     if isinstance(v, bool):
-        return "true" if v else "false"
+        return "TRUE" if v else "FALSE"
     if isinstance(v, float):
         return repr(v)
     if isinstance(v, datetime):

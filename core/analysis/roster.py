@@ -194,15 +194,14 @@ def _message(exc: InputError) -> str:
 
 
 def _read_record(path: Path, problems: list[Problem]) -> tuple[dict | None, bool]:
-    """(validated record or None with a problem, is an analysis report)."""
-    from core.analysis.logs import is_report, read_json
-    from core.study.session import validate_session
+    """(record as the analysis would accept it, or None with a problem; is an analysis report)."""
+    from core.analysis.logs import is_report, parse_session, read_json
 
     try:
         data = read_json(path)
         if is_report(data):
             return None, True
-        validate_session(data, path)
+        parse_session(data, path)  # the analysis' own checks: what it refuses is a problem here
     except InputError as exc:
         problems.append(Problem(str(path), _message(exc)))
         return None, False
@@ -271,7 +270,7 @@ def read_entry(folder: Path, stem: str, journal: Path | None, record: Path | Non
     """The roster entry of one participant's files; None for files that are no session at all.
 
     An analysis report is left out silently; any other unusable file is a problem, and an entry
-    ("unreadable") only when its name is a participant id.
+    ("unreadable") only when its name is a participant id with a number.
     """
     now = now or datetime.now(timezone.utc)
     valid_id = bool(PARTICIPANT_RE.fullmatch(stem))
@@ -286,8 +285,8 @@ def read_entry(folder: Path, stem: str, journal: Path | None, record: Path | Non
             record = None
     if journal is None and record is None:
         return None
-    if jdata is None and rdata is None and not valid_id:
-        return None
+    if jdata is None and rdata is None and not (valid_id and any(ch.isdigit() for ch in stem)):
+        return None  # e.g. notes.json: a problem line, but nobody's session
     primary = jdata or rdata
     for data, path in ((jdata, journal), (rdata, record)):
         if data is not None and data.get("participant") != stem:
@@ -330,7 +329,7 @@ def read_entry(folder: Path, stem: str, journal: Path | None, record: Path | Non
         elif step and step.startswith("round"):
             where = f"before {step}"
         elif step:
-            where = f"at {step}"
+            where = f"at {step}" if step.startswith("the surveys") else f"before {step}"
         else:
             where = "at the end"
         why_not = "" if resumable else (", not resumable (no journal)" if journal is None
