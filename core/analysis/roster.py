@@ -9,10 +9,11 @@ reads) and the record (``P07.json``, what the analysis reads):
 * **complete**: the journal ends with a complete close (or, without a
   journal, the record is complete).
 * **stopped**: not complete and not locked. It is resumable when its
-  journal is readable (``handover study --resume P07``). A journal written
-  less than `RECENT_S` ago with no lock may belong to a study process of a
-  version without session locks: the roster still says "stopped" but warns
-  that it may be running, since a lock is the only proof either way.
+  journal is readable (``handover study --resume P07``). A journal that
+  ends without its writer's close entry (a crash, or a process still
+  writing), written less than `RECENT_S` ago, with no lock, may belong to a
+  study process of a version without session locks: the roster still says
+  "stopped" but warns that it may be running, since only a lock proves it.
 * **unreadable**: neither file could be read (see the problems).
 
 Every file that cannot be used is one problem line naming it: a record that
@@ -167,8 +168,8 @@ def _mtime(path: Path) -> datetime | None:
         return None
 
 
-def _read_journal(path: Path, problems: list[Problem], running: bool) -> tuple[dict | None, dict | None]:
-    """(rebuilt record, round in progress) of a journal, or (None, None) with a problem."""
+def _read_journal(path: Path, problems: list[Problem], running: bool) -> tuple[dict | None, dict | None, bool]:
+    """(rebuilt record, round in progress, closed by its writer) of a journal, or (None, None, False) with a problem."""
     from core.study.session import read_journal, rebuild_from_journal
 
     try:
@@ -176,17 +177,17 @@ def _read_journal(path: Path, problems: list[Problem], running: bool) -> tuple[d
         if size > MAX_JOURNAL_BYTES:
             raise InputError(path, f"too large for a session journal ({size} bytes)")
         lines, torn = read_journal(path)
-        data, current, _ = rebuild_from_journal(lines, path)
+        data, current, closed = rebuild_from_journal(lines, path)
     except InputError as exc:
         problems.append(Problem(str(path), f"journal unreadable: {_message(exc)}"))
-        return None, None
+        return None, None, False
     except (KeyError, TypeError, ValueError, AttributeError, RecursionError) as exc:
         problems.append(Problem(str(path), f"journal unreadable: an entry is malformed ({type(exc).__name__})"))
-        return None, None
+        return None, None, False
     if torn and not running:  # a running writer may be in the middle of its last line
         problems.append(Problem(str(path), f"last line cut short ({torn} bytes), as a crash leaves it; "
                                            "--resume drops it"))
-    return data, current
+    return data, current, closed
 
 
 def _message(exc: InputError) -> str:
@@ -276,8 +277,9 @@ def read_entry(folder: Path, stem: str, journal: Path | None, record: Path | Non
     valid_id = bool(PARTICIPANT_RE.fullmatch(stem))
     own = _holder(folder, stem, "participant") if valid_id else None
     jdata = current = None
+    closed = False
     if journal is not None:
-        jdata, current = _read_journal(journal, problems, running=own is not None)
+        jdata, current, closed = _read_journal(journal, problems, running=own is not None)
     rdata = None
     if record is not None:
         rdata, report = _read_record(record, problems)
@@ -335,7 +337,9 @@ def read_entry(folder: Path, stem: str, journal: Path | None, record: Path | Non
         why_not = "" if resumable else (", not resumable (no journal)" if journal is None
                                         else ", not resumable (journal unreadable)")
         detail = f"stopped {where}" + (", resumable" if resumable else why_not)
-        if last is not None and (now - last).total_seconds() < RECENT_S:
+        # A journal its writer closed (quit, Ctrl+C, a closed terminal) is stopped for sure; one that just
+        # ends may be a crash, or a study process of a version that took no lock, still writing.
+        if not closed and last is not None and (now - last).total_seconds() < RECENT_S:
             recent = True
             detail += (f"; journal written {_age((now - last).total_seconds())} ago with no lock: a study of a "
                        "version without session locks may still be running it")

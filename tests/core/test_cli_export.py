@@ -88,3 +88,25 @@ def test_skipped_bad_files_are_named_and_escaped(tmp_path, capsys):
     assert "skipped bad file: " in out and "[red]P03\\x1b[2J.json: empty file, not a session log" in out
     assert "\x1b" not in out
     assert "incomplete session P02: its finished rounds are exported; in_analysis marks the 1 the analysis uses" in out
+
+
+def test_on_sessions_typed_at_the_keyboard(tmp_path, capsys):
+    from pathlib import Path
+
+    d = Path(__file__).parent / "data" / "keyboard"
+    out = tmp_path / "data"
+    assert main(["export", str(d), "--out", str(out)]) == 0
+    assert "exported 2 sessions (2 real, 0 pilot)" in capsys.readouterr().out
+    book = json.loads((out / "codebook.json").read_text())["tables"]
+    rounds = pd.read_csv(out / "rounds.csv", **book["rounds"]["pandas_read_csv"])
+    events = pd.read_csv(out / "events.csv", **book["events"]["pandas_read_csv"])
+    records = [json.loads((d / f"{p}.json").read_text()) for p in ("P01", "P02")]
+    assert len(rounds) == sum(len(r["rounds"]) for r in records) == 3
+    assert len(events) == sum(len(x["events"]) for r in records for x in r["rounds"])
+    assert list(rounds["in_analysis"]) == [False, True, True]  # P01's round has no surveys yet
+    report = tmp_path / "report.json"
+    assert main(["analyze", str(d), "--out", str(report)]) == 0
+    table = json.loads(report.read_text())["table"]
+    used = rounds[rounds["in_analysis"]]
+    assert sorted(zip(used.participant, used.condition.astype(str), used.tlx_score, used.handovers)) == \
+        sorted((r["participant"], r["condition"], r["tlx"], r["handovers"]) for r in table)

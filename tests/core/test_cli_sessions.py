@@ -86,3 +86,17 @@ def test_an_empty_folder_starts_at_p01(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith("0 participants in") and "next ids: P01 (robot-first), P02 (human-first)" in out
     assert "no numbered ids yet" in out and "files with a problem: none" in out
+
+
+def test_on_sessions_typed_at_the_keyboard(capsys):
+    from pathlib import Path
+
+    d = Path(__file__).parent / "data" / "keyboard"
+    assert main(["sessions", str(d), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    status = {p["participant"]: (p["status"], p["detail"], p["order"]) for p in data["participants"]}
+    assert status == {"P01": ("stopped", "stopped at the surveys of round 1, resumable", "robot-first"),
+                      "P02": ("complete", "complete", "human-first")}
+    assert data["problems"] == [] and data["balance"]["complete"] == {"robot-first": 0, "human-first": 1}
+    assert data["balance"]["open"] == {"robot-first": 1, "human-first": 0}  # P01 is expected to finish
+    assert [x["participant"] for x in data["next_ids"]] == ["P03", "P04"]

@@ -163,6 +163,11 @@ def test_a_recent_journal_without_a_lock_is_flagged_as_maybe_running(tmp_path):
     assert "journal written 40 s ago with no lock" in e.detail and "may still be running" in e.detail
     e = build_roster(tmp_path, now=written + timedelta(hours=1)).entries[0]
     assert not e.recent_without_lock and e.detail.endswith("resumable")
+    # A session its writer closed (the participant quit) is stopped for sure, however recent.
+    write_session(tmp_path, "P02", "quit_after_round_1")
+    written = datetime.fromtimestamp((tmp_path / "P02.jsonl").stat().st_mtime, timezone.utc)
+    e = build_roster(tmp_path, now=written + timedelta(seconds=5)).entries[1]
+    assert e.participant == "P02" and not e.recent_without_lock and e.detail == "stopped before round 2, resumable"
 
 
 def test_a_session_starting_under_its_lock_before_any_file_is_running(tmp_path):

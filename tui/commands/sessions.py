@@ -64,8 +64,8 @@ def print_roster(console, roster) -> None:
     ids = ", ".join(f"{safe(x['participant'])} ({x['order']})" for x in roster.next_ids)
     how = (f"ids are numbered {safe(num['prefix'])} + {num['width']} digits, like the existing ones"
            if num["from_existing_ids"] else f"no numbered ids yet, so {safe(num['example'])}, ...")
-    console.print(Text(f"next ids: {ids} ({how}; an odd number plays robot-first, an even one human-first)"),
-                  soft_wrap=True)
+    console.print(Text(f"next ids: {ids}"), soft_wrap=True)
+    console.print(Text(f"  ({how}; an odd number plays robot-first, an even one human-first)"), soft_wrap=True)
     if roster.problems:
         console.print(Text(f"files with a problem ({len(roster.problems)}):", style="bold red"))
         for p in roster.problems:
