@@ -140,7 +140,8 @@ class Roster:
     numbering: dict[str, Any] = field(default_factory=dict)
     """prefix, width, example, and whether they came from the existing ids."""
     next_ids: list[dict[str, str]] = field(default_factory=list)
-    """Proposed next ids with their order, in the order to use them."""
+    """Proposed next ids, in the order to use them: participant, order, purpose ("evens out the design" or
+    "next pair")."""
     problems: list[Problem] = field(default_factory=list)
     """One per file with a problem."""
 
@@ -515,7 +516,8 @@ def next_ids(scheme: dict[str, Any], used: set[str], counts: dict[str, int]) -> 
             out.append(pick)
     tail = out[need:]
     tail.sort(key=lambda c: _sort_key(c[0]))
-    return [{"participant": p, "order": o} for p, o in out[:need] + tail]
+    return ([{"participant": p, "order": o, "purpose": "evens out the design"} for p, o in out[:need]]
+            + [{"participant": p, "order": o, "purpose": "next pair"} for p, o in tail])
 
 
 def roster_json(roster: Roster) -> str:

@@ -43,7 +43,7 @@ def test_the_roster_in_the_terminal(tmp_path, capsys):
     assert "unreadable" in row["P05"]
     assert "balance of complete sessions: 1 robot-first, 0 human-first" in out
     assert "open (running or resumable): 1 robot-first, 1 human-first" in out
-    assert "next ids: P06 (human-first), P07 (robot-first), P08 (human-first)" in out
+    assert "next ids: P06 (human-first) to even out the design, then P07 (robot-first), P08 (human-first)" in out
     assert "ids are numbered P + 2 digits" in out
     assert "files with a problem (1):" in out
     (problem,) = [line for line in lines if "P05.json" in line]

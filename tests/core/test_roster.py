@@ -57,6 +57,10 @@ def by_id(roster):
     return {e.participant: e for e in roster.entries}
 
 
+def ids_orders(ids):
+    return [(x["participant"], x["order"]) for x in ids]
+
+
 def test_every_status_from_journal_record_and_lock(lab):
     child = hold_lock(lab, "P06")
     try:
@@ -107,8 +111,8 @@ def test_balance_counts_complete_sessions_and_proposes_ids_that_even_it_out(lab)
     assert roster.balance == {"robot-first": 3, "human-first": 2}
     assert roster.open_by_order == {"robot-first": 2, "human-first": 3}
     # 5 vs 5 counting the open ones: the next pair, after the highest number in use.
-    assert roster.next_ids == [{"participant": "P11", "order": "robot-first"},
-                               {"participant": "P12", "order": "human-first"}]
+    assert roster.next_ids == [{"participant": "P11", "order": "robot-first", "purpose": "next pair"},
+                               {"participant": "P12", "order": "human-first", "purpose": "next pair"}]
     assert roster.numbering == {"prefix": "P", "width": 2, "example": "P01", "from_existing_ids": True}
 
 
@@ -116,8 +120,9 @@ def test_next_ids_correct_an_imbalance_first():
     used = {f"p{i:02d}" for i in range(1, 13)}
     scheme = {"prefix": "P", "width": 2}
     ids = next_ids(scheme, used, {"robot-first": 6, "human-first": 4})
-    assert ids == [{"participant": "P14", "order": "human-first"}, {"participant": "P16", "order": "human-first"},
-                   {"participant": "P13", "order": "robot-first"}, {"participant": "P18", "order": "human-first"}]
+    assert ids_orders(ids) == [("P14", "human-first"), ("P16", "human-first"), ("P13", "robot-first"),
+                               ("P18", "human-first")]
+    assert [x["purpose"] for x in ids] == ["evens out the design"] * 2 + ["next pair"] * 2
     ids = next_ids(scheme, used, {"robot-first": 3, "human-first": 4})
     assert [x["participant"] for x in ids] == ["P13", "P14", "P15"]
     assert [x["order"] for x in ids] == ["robot-first", "human-first", "robot-first"]  # P13 evens it, then a pair
@@ -126,8 +131,8 @@ def test_next_ids_correct_an_imbalance_first():
 def test_numbering_follows_the_existing_ids():
     assert numbering(["S007", "S008", "S010", "P01"])["prefix"] == "S"
     assert numbering(["S007", "S008", "S010", "P01"])["width"] == 3
-    assert next_ids(numbering(["S007"]), {"s007"}, {"robot-first": 0, "human-first": 0}) == [
-        {"participant": "S008", "order": "human-first"}, {"participant": "S009", "order": "robot-first"}]
+    ids = next_ids(numbering(["S007"]), {"s007"}, {"robot-first": 0, "human-first": 0})
+    assert ids_orders(ids) == [("S008", "human-first"), ("S009", "robot-first")]
     assert numbering([]) == {"prefix": "P", "width": 2, "example": "P01", "from_existing_ids": False}
     assert numbering(["alice", "bob"])["from_existing_ids"] is False
 
@@ -150,7 +155,7 @@ def test_pilot_sessions_are_left_out_unless_asked_and_their_ids_stay_taken(tmp_p
     roster = build_roster(tmp_path, now=LATER)
     assert [e.participant for e in roster.entries] == ["P02"] and roster.pilot_left_out == 1
     assert roster.balance == {"robot-first": 0, "human-first": 1}
-    assert roster.next_ids[0] == {"participant": "P03", "order": "robot-first"}
+    assert ids_orders(roster.next_ids)[0] == ("P03", "robot-first")
     roster = build_roster(tmp_path, include_pilot=True, now=LATER)
     assert [(e.participant, e.pilot) for e in roster.entries] == [("P01", True), ("P02", False)]
 

@@ -61,7 +61,9 @@ def print_roster(console, roster) -> None:
         line.append(f"; open (running or resumable): {o['robot-first']} robot-first, {o['human-first']} human-first")
     console.print(line, soft_wrap=True)
     num = roster.numbering
-    ids = ", ".join(f"{safe(x['participant'])} ({x['order']})" for x in roster.next_ids)
+    fix = [f"{safe(x['participant'])} ({x['order']})" for x in roster.next_ids if x["purpose"] != "next pair"]
+    pair = [f"{safe(x['participant'])} ({x['order']})" for x in roster.next_ids if x["purpose"] == "next pair"]
+    ids = f"{', '.join(fix)} to even out the design, then {', '.join(pair)}" if fix else ", ".join(pair)
     how = (f"ids are numbered {safe(num['prefix'])} + {num['width']} digits, like the existing ones"
            if num["from_existing_ids"] else f"no numbered ids yet, so {safe(num['example'])}, ...")
     console.print(Text(f"next ids: {ids}"), soft_wrap=True)
