@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -111,14 +110,3 @@ def hold_lock(folder: Path, name: str) -> subprocess.Popen:
                              env=env)
     assert child.stdout.readline().strip() == "held"  # waits on the child's word, not on a clock
     return child
-
-
-def weak_policy(episodes: int = 800, seed: int = 3):
-    """A quickly trained policy on the paper's maze (weak, so rounds alarm and get driven)."""
-    from core.resources import default_layout_path
-    from core.sim.config import Settings
-    from core.sim.layout import load_layout
-    from core.sim.policyfile import train_policy
-
-    s = Settings()
-    return train_policy(load_layout(default_layout_path()), seed, replace(s, train=replace(s.train, episodes=episodes)))

@@ -19,16 +19,17 @@ from core.analysis.report import analyze_paths, build_table
 from core.errors import InputError
 from core.study.config import StudyConfig
 
-from study_logs import REPO, weak_policy, write_session
+from study_logs import REPO, write_session
 
 CFG = StudyConfig(round_s=30.0, episodes=800)
 NUMERIC = {"integer", "number"}
 
 
 @pytest.fixture(scope="module")
-def pilot_dir(tmp_path_factory):
+def pilot_dir(tmp_path_factory, trained):
+    # A weak policy (800 episodes), so rounds alarm and get driven.
     d = tmp_path_factory.mktemp("pilot") / "sessions"
-    pilot.run_pilot(4, weak_policy(), CFG, seed=5, sessions_dir=d)
+    pilot.run_pilot(4, trained(seed=3, episodes=800), CFG, seed=5, sessions_dir=d)
     return d
 
 
