@@ -137,16 +137,16 @@ def test_a_half_written_sweep_resumes_without_redoing_its_cells(tmp_path, cluste
 def test_a_failing_cell_is_reported_and_the_others_are_kept(tmp_path, cluster, monkeypatch, capsys):
     import core.sim.sweep_run as sweep_run
 
-    monkeypatch.setattr(sweep_run, "run_cell", failing_for_seed_1)
     path = sweep_file(tmp_path, name="failing")
     out = tmp_path / "r.parquet"
-    assert main(["sweep", str(path), "--out", str(out), "--scheduler", cluster, "--quiet"]) == 1
+    with monkeypatch.context() as patch:
+        patch.setattr(sweep_run, "run_cell", failing_for_seed_1)
+        assert main(["sweep", str(path), "--out", str(out), "--scheduler", cluster, "--quiet"]) == 1
     text = capsys.readouterr().out
     assert "2 cells run" in text and "2 failed" in text
     assert text.count("failed: RuntimeError: planted failure") == 2
     assert "Best metric per regime" in text and "signed" in text
     assert len({r["cell"] for r in read(out)}) == 2
-    monkeypatch.undo()
     assert main(["sweep", str(path), "--out", str(out), "--scheduler", cluster, "--quiet"]) == 0
     assert "2 cells run" in capsys.readouterr().out and len({r["cell"] for r in read(out)}) == 4
 
