@@ -370,10 +370,15 @@ def rule_in_force(settings: Settings) -> str:
 def cell_rows(sweep_name: str, cell: Cell, results: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per metric x threshold rule of one cell's results, every setting a column.
 
-    A run that reports `metrics.<metric>.rules` gives a row per rule, each
-    with that rule's measures; precision and autonomy are known only for the
-    rule in force. A run without rules gives one row per metric, the rule in
-    force, whose handovers per 100 actions, cost, target and achieved are None.
+    The row of the rule in force carries the run's headline figures (TNR,
+    TPR, F1, precision, autonomy: the metric's top-level fields, exactly what
+    `handover evaluate` prints; for `fraction` they are over all
+    environments). A run that reports `metrics.<metric>.rules` adds a row
+    for each other rule with that rule's measures, and gives every row its
+    rule's handovers per 100 actions, cost, target and achieved; these come
+    from the held-out environments, as the results document reports them.
+    Without rules there is one row per metric (the rule in force) and those
+    four measures are None. AUROC does not depend on the rule: every row has it.
     """
     head = {"sweep": sweep_name, "cell": cell.id, LAYOUT: cell.layout.name, **flat_settings(cell.settings)}
     tail = {
@@ -386,16 +391,18 @@ def cell_rows(sweep_name: str, cell: Cell, results: Mapping[str, Any]) -> list[d
     in_force = rule_in_force(cell.settings)
     rows = []
     for metric, m in results["metrics"].items():
-        rules = m.get("rules") or {in_force: {k: m.get(k) for k in ("tnr", "tpr", "f1")}}
-        for rule, entry in rules.items():
+        rules = dict(m.get("rules") or {})
+        names = list(rules) if in_force in rules else [in_force, *rules]
+        for rule in names:
+            entry = rules.get(rule, {})
             row = dict(head, metric=metric, rule=rule, in_force=rule == in_force)
             for key in MEASURES:
                 row[key] = None
             for key in RULE_MEASURES:
                 row[key] = _num(entry.get(key))
             if rule == in_force:
-                row["precision"] = _num(m.get("precision"))
-                row["autonomy"] = _num(m.get("autonomy"))
+                for key in ("tnr", "tpr", "f1", "precision", "autonomy"):
+                    row[key] = _num(m.get(key))
             row["auroc"] = _num(m.get("auroc"))
             rows.append({**row, **tail})
     return rows

@@ -149,7 +149,7 @@ def _other(value):
         return {"random": "fixed", "signed": "absolute"}.get(value, value + "x")
     if isinstance(value, list):
         return value[:-1]
-    return value + 1 if isinstance(value, int) else value / 2
+    return value + 1 if isinstance(value, int) else (value / 2 if value else 0.25)
 
 
 # --- validation -------------------------------------------------------------------------
@@ -242,6 +242,12 @@ def test_rows_with_rules_one_per_metric_and_rule(tmp_path):
     rate = next(r for r in rows if r["metric"] == "hucb" and r["rule"] == "rate")
     assert rate["tnr"] == pytest.approx(0.3) and rate["handovers_per_100"] == 5.0
     assert rate["target"] == 5.0 and rate["achieved"] == 4.5
+    # the rule in force: the headline figures (as `handover evaluate` prints them), its rule-only measures
+    fraction = next(r for r in rows if r["metric"] == "hucb" and r["rule"] == "fraction")
+    assert fraction["tnr"] == pytest.approx(0.3) and fraction["tpr"] == 0.9 and fraction["f1"] == 0.8
+    assert fraction["handovers_per_100"] == 4.0 and fraction["cost"] == 12.5
+    cd = next(r for r in rows if r["metric"] == "choice_difficulty" and r["rule"] == "fraction")
+    assert cd["tnr"] == pytest.approx(0.1)  # the metric's own headline, not the rule entry's 0.2
 
 
 def test_setting_columns_cover_every_setting_and_kinds_follow_the_values(tmp_path):

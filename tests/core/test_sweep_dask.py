@@ -72,9 +72,13 @@ def test_a_sweep_on_a_cluster_gives_every_cell_metric_and_rule_with_every_settin
         mine = [r for r in rows if r["cell"] == cid]
         assert [(r["metric"], r["rule"]) for r in mine] == pairs
         for r in mine:
-            if r["in_force"]:
-                m = results["metrics"][r["metric"]]
-                assert (r["tnr"], r["tpr"], r["f1"], r["auroc"]) == (m["tnr"], m["tpr"], m["f1"], m["auroc"])
+            m = results["metrics"][r["metric"]]
+            assert r["auroc"] == m["auroc"]
+            if r["in_force"]:  # the headline figures, as `handover evaluate` prints them
+                assert (r["tnr"], r["tpr"], r["f1"], r["autonomy"]) == (m["tnr"], m["tpr"], m["f1"], m["autonomy"])
+            else:  # another threshold rule: its entry in the results
+                entry = m["rules"][r["rule"]]
+                assert (r["tnr"], r["tpr"], r["f1"]) == (entry["tnr"], entry["tpr"], entry["f1"])
             assert r["policy_accuracy"] == results["policy_accuracy"]
             assert r["training_steps"] == results["training_steps"]
     assert len(rows) == len(sweep.cells) * n_pairs == outcome.rows
