@@ -18,3 +18,4 @@ layout: default         # the paper's 5 x 12 maze (layouts/default.yaml); or a p
 seed: 0                 # seeds training, the goal/trap draw and every round's respawns
 episodes: 9000          # Q-learning episodes of the policy (paper: 9,000)
 order: counterbalanced  # counterbalanced (odd participant number: robot first), robot-first or human-first
+policy: null            # or a policy file (handover train / handover learn) instead of training from seed and episodes

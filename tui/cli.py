@@ -13,7 +13,7 @@ from core.errors import InputError
 
 # Each module defines register(subparsers); it must import nothing heavy at
 # module level, so that building the parser (and --help) stays fast.
-COMMANDS = ("evaluate", "train", "layouts", "demo", "study", "pilot", "analyze", "power")
+COMMANDS = ("evaluate", "train", "layouts", "demo", "study", "pilot", "analyze", "power", "lifelong", "learn")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -94,12 +94,20 @@ def _midranks(x: np.ndarray) -> np.ndarray:
 
 def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
                       optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
-                      rng: np.random.Generator, starts: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                      rng: np.random.Generator, starts: np.ndarray | None = None,
+                      supervisor: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                      record: bool = False) -> dict[str, np.ndarray]:
     """Supervised rollouts (the autonomy fraction): the robot acts unless its state is flagged,
     where a simulated supervisor gives the optimal action.
 
     starts (E, n_starts), when given, are the start states (see
     draw_autonomy_starts); otherwise they are drawn from rng here.
+    supervisor(envs, states) -> actions, when given, answers instead of the
+    optimal action (e.g. a fallible or a random supervisor); it gets flat
+    arrays of every running rollout's environment index and state at each
+    step, and its answers count where the state is flagged.
+    record: also return every handover as flat arrays ``label_env``,
+    ``label_state``, ``label_action`` (the human's action) and ``label_next``.
 
     Returns per-environment robot actions, human actions and goals reached.
     """
@@ -109,30 +117,42 @@ def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, fl
     human = np.zeros(E, dtype=np.int64)
     goals = np.zeros(E, dtype=np.int64)
     if n_starts == 0:
-        return {"robot": robot, "human": human, "goals": goals}
+        empty = np.zeros(0, dtype=np.int64)
+        labels = {k: empty for k in ("label_env", "label_state", "label_action", "label_next")} if record else {}
+        return {"robot": robot, "human": human, "goals": goals, **labels}
     if starts is None:
         starts = np.empty((E, n_starts), dtype=np.int64)
         for e in range(E):
             states = np.flatnonzero(evaluable[e])
             starts[e] = states[rng.integers(0, len(states), size=n_starts)]
     starts = np.asarray(starts, dtype=np.int64)
-    rows = np.arange(E)[:, None]
-    cur = starts
-    alive = np.ones_like(cur, dtype=bool)
+    # Flat arrays of the rollouts still running (environment, state): a
+    # rollout that ends leaves them, so later steps cost what is left.
+    env = np.repeat(np.arange(E), starts.shape[1])
+    cur = starts.reshape(-1)
+    labels: list[tuple[np.ndarray, ...]] = []
     for _ in range(max_steps):
-        ask = flagged[rows, cur]
-        a = np.where(ask, optimal[rows, cur], actions[rows, cur])
-        robot += (alive & ~ask).sum(axis=1)
-        human += (alive & ask).sum(axis=1)
+        ask = flagged[env, cur]
+        answer = optimal[env, cur] if supervisor is None else supervisor(env, cur)
+        a = np.where(ask, answer, actions[env, cur])
+        human += np.bincount(env[ask], minlength=E)
+        robot += np.bincount(env[~ask], minlength=E)
         nxt = world.next_state[cur, a]
+        if record:
+            labels.append((env[ask], cur[ask], a[ask], nxt[ask]))
         cell = world.cell_of[nxt]
-        hit_goal = cell == goal[:, None]
-        goals += (alive & hit_goal).sum(axis=1)
-        alive &= ~(hit_goal | (cell == trap[:, None]))
-        if not alive.any():
+        hit_goal = cell == goal[env]
+        goals += np.bincount(env[hit_goal], minlength=E)
+        going = ~(hit_goal | (cell == trap[env]))
+        env, cur = env[going], nxt[going]
+        if not len(env):
             break
-        cur = nxt
-    return {"robot": robot, "human": human, "goals": goals}
+    out = {"robot": robot, "human": human, "goals": goals}
+    if record:
+        parts = list(zip(*labels)) if labels else [[np.zeros(0, np.int64)]] * 4
+        for key, chunks in zip(("label_env", "label_state", "label_action", "label_next"), parts):
+            out[key] = np.concatenate([np.asarray(c, dtype=np.int64) for c in chunks])
+    return out
 
 
 def draw_autonomy_starts(world: World, envs: list[EnvSpec], n_starts: int,

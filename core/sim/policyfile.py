@@ -3,6 +3,15 @@
 The app (demo and study) runs on a Policy: its greedy actions, the four
 confidence maps, the ground-truth accuracy, and optimal actions for the
 simulated supervisor.
+
+File schema 2 adds optional members, so that a policy can go on learning
+(`core.sim.learn`): the training tables behind the confidence maps (visit
+counts, Welford mean/M2, the HUCB ring buffer; Q is the `q` array), the
+counts of the human labels learned from so far, and the learning history.
+Schema-1 files still load; without tables, a policy that was never updated
+gets them back by re-running its training, which is deterministic in its
+seed and settings (`policy_tables`). The hash covers the same arrays as in
+schema 1, so a policy trained today has the hash it had before.
 """
 
 from __future__ import annotations
@@ -26,12 +35,14 @@ from core.files import write_output
 from core.sim.layout import HEADINGS, Layout, layout_from_dict
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
-from core.sim.train import train_batch
+from core.sim.train import TrainedTables, train_batch
 from core.sim.trigger import unconfident_states
 from core.sim.world import EnvSpec, World, draw_envs
 
-POLICY_SCHEMA = 1
+POLICY_SCHEMA = 2
 _ARRAYS = ("q", "actions", "evaluable", "accurate", "optimal", "distance")
+_TABLES = ("visits", "w_n", "w_mean", "w_m2", "hist", "hist_n")
+"""Training tables saved as `tables_<name>` (schema 2, optional); Q is the policy's `q`."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,12 @@ class Policy:
     """Seed of the training run."""
     sha256: str = ""
     """Hash of the arrays and the layout (identifies the policy in session logs)."""
+    tables: TrainedTables | None = field(default=None, repr=False, compare=False)
+    """The training tables (a batch of one) the confidence maps come from; None if the file had none."""
+    label_counts: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(S, 3) human labels learned from so far, per state and action (None: never updated)."""
+    learning: dict | None = field(default=None, compare=False)
+    """History of the updates from handovers (method, labels, parent hash, seed, settings), or None."""
     _world: list = field(default_factory=list, repr=False, compare=False)
 
     def world(self) -> World:
@@ -113,6 +130,14 @@ def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
     train_rng, metric_rng = rng.spawn(2)
     world = World(layout)
     tables = train_batch(world, [env], settings, train_rng, progress=progress)
+    return policy_from_tables(layout, env, tables, settings, seed, metric_rng, world)
+
+
+def policy_from_tables(layout: Layout, env: EnvSpec, tables: TrainedTables, settings: Settings, seed: int,
+                       metric_rng: np.random.Generator, world: World | None = None,
+                       label_counts: np.ndarray | None = None, learning: dict | None = None) -> Policy:
+    """The Policy of one environment's tables: greedy actions, the four maps (recomputed), accuracy, optimal play."""
+    world = world or World(layout)
     scores = compute_scores(tables, settings, metric_rng)
     actions = greedy_actions(tables.q)
     evaluable = evaluable_masks(world, [env])
@@ -125,7 +150,24 @@ def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
     maps = {name: np.where(evaluable[0], sc[0], np.nan) for name, sc in scores.items()}
     digest = _digest(layout, env, {**arrays, **{f"score_{k}": v for k, v in maps.items()}})
     return Policy(layout=layout, env=env, scores=maps, settings=settings, seed=seed, sha256=digest,
-                  _world=[world], **arrays)
+                  tables=tables, label_counts=label_counts, learning=learning, _world=[world], **arrays)
+
+
+def policy_tables(policy: Policy, progress: Callable[[int, int], None] | None = None) -> TrainedTables:
+    """The policy's training tables: from its file, else by re-running its (deterministic) training.
+
+    A re-run must give the policy's own hash; an updated policy without its
+    tables cannot be rebuilt and is refused.
+    """
+    if policy.tables is not None:
+        return policy.tables
+    if policy.learning:
+        raise InputError("policy", "this updated policy carries no training tables and cannot be rebuilt from its seed")
+    again = train_policy(policy.layout, policy.seed, policy.settings, progress)
+    if again.sha256 != policy.sha256:
+        raise InputError("policy", f"re-running its training (seed {policy.seed}, {policy.episodes} episodes) gives "
+                         f"policy {again.sha256[:12]}, not {policy.sha256[:12]}: another version trained it")
+    return again.tables
 
 
 def save_policy(policy: Policy, path: str | Path) -> Path:
@@ -144,6 +186,13 @@ def save_policy(policy: Policy, path: str | Path) -> Path:
     }
     arrays = {name: getattr(policy, name) for name in _ARRAYS}
     arrays.update({f"score_{k}": v for k, v in policy.scores.items()})
+    if policy.tables is not None:
+        arrays.update({f"tables_{k}": getattr(policy.tables, k)[0] for k in _TABLES})
+        meta["training_steps"] = int(policy.tables.steps)
+    if policy.label_counts is not None:
+        arrays["label_counts"] = np.asarray(policy.label_counts, dtype=np.int64)
+    if policy.learning:
+        meta["learning"] = policy.learning
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -184,6 +233,9 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
         env = EnvSpec(goal=tuple(meta["goal"]), trap=tuple(meta["trap"]) if meta["trap"] is not None else None)
         fields = {name: arrays[name] for name in _ARRAYS}
         scores = {k[len("score_"):]: v for k, v in arrays.items() if k.startswith("score_")}
+        learning = meta.get("learning")
+        if learning is not None and not isinstance(learning, dict):
+            raise ValueError("learning must be an object")
     except InputError:
         raise
     except (KeyError, TypeError, ValueError) as exc:
@@ -193,8 +245,35 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
         raise InputError(path, "policy arrays do not match the layout's size")
     if set(scores) != set(METRICS):
         raise InputError(path, f"policy file lacks confidence maps for {sorted(set(METRICS) - set(scores))}")
+    tables = _tables_of(arrays, fields["q"], settings, meta, path)
+    counts = arrays.get("label_counts")
+    if counts is not None and (counts.shape != (S, 3) or counts.dtype.kind not in "iu" or (counts < 0).any()):
+        raise InputError(path, "policy file's label counts are damaged")
     return Policy(layout=layout or policy_layout, env=env, scores=scores, settings=settings,
-                  seed=int(meta["seed"]), sha256=str(meta["sha256"]), **fields)
+                  seed=int(meta["seed"]), sha256=str(meta["sha256"]), tables=tables,
+                  label_counts=None if counts is None else counts.astype(np.int64), learning=learning or None,
+                  **fields)
+
+
+def _tables_of(arrays: dict, q: np.ndarray, settings: Settings, meta: dict, path: Path) -> TrainedTables | None:
+    """The optional training tables of a schema-2 file (None when absent), checked against Q's shape."""
+    present = [k for k in _TABLES if f"tables_{k}" in arrays]
+    if not present:
+        return None
+    if len(present) != len(_TABLES):
+        raise InputError(path, f"policy file's training tables are incomplete (missing "
+                         f"{', '.join(k for k in _TABLES if k not in present)})")
+    t = {k: arrays[f"tables_{k}"] for k in _TABLES}
+    S = q.shape[0]
+    shapes = {"visits": (S,), "w_n": (S, 3), "w_mean": (S, 3), "w_m2": (S, 3), "hist_n": (S, 3)}
+    if any(t[k].shape != shape for k, shape in shapes.items()) or t["hist"].shape[:2] != (S, 3) \
+            or t["hist"].ndim != 3 or t["hist"].shape[2] != settings.hucb.history:
+        raise InputError(path, "policy file's training tables do not match its Q-table and hucb.history")
+    ints = ("visits", "w_n", "hist_n")
+    if any(t[k].dtype.kind not in "iu" for k in ints) or any(t[k].dtype.kind != "f" for k in t if k not in ints):
+        raise InputError(path, "policy file's training tables have the wrong number types")
+    return TrainedTables(q=q[None].astype(np.float64), steps=int(meta.get("training_steps", 0)),
+                         **{k: v[None].astype(np.int64 if k in ints else np.float64) for k, v in t.items()})
 
 
 def cache_dir() -> Path:

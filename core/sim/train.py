@@ -68,6 +68,13 @@ class TrainedTables:
             self.hist[sl], self.hist_n[sl], self.steps,
         )
 
+    def copy(self) -> "TrainedTables":
+        """An independent copy (learning from handovers updates tables in place)."""
+        return TrainedTables(
+            self.q.copy(), self.visits.copy(), self.w_n.copy(), self.w_mean.copy(), self.w_m2.copy(),
+            self.hist.copy(), self.hist_n.copy(), self.steps,
+        )
+
     @classmethod
     def zeros(cls, n_envs: int, n_states: int, n_hist: int) -> "TrainedTables":
         shape = (n_envs, n_states, 3)
@@ -269,6 +276,107 @@ def train_batch(
                 _wait(pending)
     tables.steps = int(steps.sum())
     return tables
+
+
+def _continue_env(next_state, cell_of, goal, trap, starts, episodes, budget, max_steps, alpha, gamma, epsilon,
+                  rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
+    """More training of one environment: `episodes` episodes, or with budget > 0 exactly `budget` steps.
+
+    Under a step budget every episode is capped at the steps that remain, so
+    the last one may be cut short (a truncation, not a terminal). The only
+    caller of the kernel besides `train_batch`; compiled like it.
+    """
+    if budget <= 0:
+        return _kernel_for_continue(next_state, cell_of, goal, trap, starts, -1, 0, episodes, max_steps,
+                                    alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n)
+    steps = 0
+    ep = 0
+    while steps < budget:
+        cap = min(max_steps, budget - steps)
+        steps += _kernel_for_continue(next_state, cell_of, goal, trap, starts, -1, ep, ep + 1, cap,
+                                      alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n)
+        ep += 1
+    return steps
+
+
+_kernel_for_continue = _train_env
+"""The kernel `_continue_env` calls: the interpreted one until `compiled_continue` compiles both."""
+_compiled_continue = None
+
+
+def compiled_continue():
+    """`_continue_env` compiled, calling the compiled kernel (both cached on disk)."""
+    global _compiled_continue, _kernel_for_continue
+    kernel = compiled_kernel()
+    with _compile_lock:
+        if _compiled_continue is None:
+            import numba
+
+            _kernel_for_continue = kernel
+            _compiled_continue = numba.njit(cache=True, nogil=True)(_continue_env)
+        return _compiled_continue
+
+
+def continue_training(
+    world: World,
+    envs: list[EnvSpec],
+    tables: TrainedTables,
+    settings: Settings,
+    rngs: list[np.random.Generator],
+    starts: list[np.ndarray | None] | None = None,
+    episodes: np.ndarray | None = None,
+    steps: np.ndarray | None = None,
+    workers: int | None = None,
+) -> np.ndarray:
+    """More Q-learning on trained tables, in place; returns the steps taken per environment.
+
+    Learning from handovers goes on from the states the human labelled, the
+    baseline of more training from random evaluable states. Environment i
+    runs ``episodes[i]`` episodes, or, with ``steps``, exactly ``steps[i]``
+    steps (the last episode cut short at the budget), each episode starting
+    at a state drawn uniformly from ``starts[i]`` (None: its evaluable
+    states), with the training's alpha, gamma, epsilon and episode cap and
+    every metric's bookkeeping, drawing from ``rngs[i]``. The visit counts
+    keep counting at most once per episode. An environment with no start
+    state, no episode or no budget is left as it is.
+    """
+    cfg = settings.train
+    fn = compiled_continue()
+    E = len(envs)
+    if (episodes is None) == (steps is None):
+        raise ValueError("give episodes or steps")
+    count = np.asarray(episodes if episodes is not None else steps, dtype=np.int64)
+    budget_mode = steps is not None
+    starts = starts if starts is not None else [None] * E
+    goal = [world.cell_index(e.goal) for e in envs]
+    trap = [world.cell_index(e.trap) if e.trap is not None else -1 for e in envs]
+    took = np.zeros(E, dtype=np.int64)
+    todo = [i for i in range(E) if count[i] > 0 and (starts[i] is None or len(starts[i]) > 0)]
+
+    def run_group(group: list[int]) -> None:
+        last_ep = np.empty(world.n_states, dtype=np.int64)
+        for i in group:
+            st = (np.flatnonzero(world.evaluable_mask(envs[i])) if starts[i] is None
+                  else np.asarray(starts[i], dtype=np.int64))
+            last_ep.fill(-1)
+            took[i] = fn(
+                world.next_state, world.cell_of, goal[i], trap[i], st.astype(np.int64),
+                0 if budget_mode else int(count[i]), int(count[i]) if budget_mode else 0, cfg.max_steps,
+                cfg.alpha, cfg.gamma, cfg.epsilon, rngs[i],
+                tables.q[i], tables.visits[i], last_ep, tables.w_n[i], tables.w_mean[i],
+                tables.w_m2[i], tables.hist[i], tables.hist_n[i],
+            )
+
+    workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
+    groups = [todo[k::workers] for k in range(workers)]
+    if workers == 1:
+        run_group(todo)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for f in [pool.submit(run_group, g) for g in groups]:
+                f.result()
+    tables.steps += int(took.sum())
+    return took
 
 
 def _wait(pending) -> None:

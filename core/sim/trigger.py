@@ -35,11 +35,17 @@ def flag_unconfident(scores: np.ndarray, evaluable: np.ndarray, fraction: float)
     return out
 
 
-def below_threshold(scores: np.ndarray, evaluable: np.ndarray, threshold: float) -> np.ndarray:
-    """Evaluable states whose oriented score is below `threshold` (NaN scores never flag)."""
+def below_threshold(scores: np.ndarray, evaluable: np.ndarray, threshold) -> np.ndarray:
+    """Evaluable states whose oriented score is below `threshold` (NaN scores never flag).
+
+    threshold: one number, or one per environment ((E,) for (E, S) scores).
+    """
     scores = np.asarray(scores, dtype=float)
+    limit = np.asarray(threshold, dtype=float)
+    if limit.ndim == 1:
+        limit = limit[:, None]
     with np.errstate(invalid="ignore"):
-        return np.asarray(evaluable, dtype=bool) & (scores < float(threshold))
+        return np.asarray(evaluable, dtype=bool) & (scores < limit)
 
 
 def unconfident_states(scores: dict, evaluable: np.ndarray, metric: str, fraction: float | None = None,

@@ -69,6 +69,9 @@ class StudyConfig:
     """Q-learning episodes of the policy (paper: 9,000)."""
     order: str = "counterbalanced"
     """Condition order: `counterbalanced` (from the participant number), `robot-first` or `human-first`."""
+    policy: str | None = None
+    """A policy file (`handover train` or `handover learn`) to run instead of training one from `seed` and
+    `episodes`; relative to the config file. null = train (cached)."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "StudyConfig":
         """Raise InputError on a value outside its domain; return self."""
@@ -105,6 +108,8 @@ class StudyConfig:
             fail("episodes", f"must be in [1, {MAX_EPISODES:,}], got {shown(self.episodes)}")
         if self.order not in ORDERS:
             fail("order", f"must be one of {', '.join(ORDERS)}, got {shown(self.order)}")
+        if self.policy is not None and not self.policy.strip():
+            fail("policy", "must name a policy file, or be null")
         from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:
@@ -156,7 +161,7 @@ def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfi
 def load_study_config(path: str | Path) -> StudyConfig:
     """Read and validate a study config file.
 
-    A relative `layout:` path is resolved against the config file's folder.
+    A relative `layout:` or `policy:` path is resolved against the config file's folder.
     """
     path = Path(path)
     data, lines = load_file(path, "study config", depth=1, max_bytes=MAX_FILE_BYTES)
@@ -164,6 +169,8 @@ def load_study_config(path: str | Path) -> StudyConfig:
     lay = Path(cfg.layout)
     if (lay.suffix in (".yaml", ".yml") or len(lay.parts) > 1) and not lay.is_absolute():
         cfg = replace(cfg, layout=str(path.parent / lay))
+    if cfg.policy is not None and not Path(cfg.policy).is_absolute():
+        cfg = replace(cfg, policy=str(path.parent / cfg.policy))
     return cfg
 
 

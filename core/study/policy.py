@@ -2,7 +2,9 @@
 
 A study config names a layout, a seed and a training budget; the policy is
 trained once per (layout, seed, episodes) and then loaded from the policy
-cache. The handover fraction and the metric are not part of it: they choose
+cache. A config may instead name a policy file (`policy:`, e.g. one that
+`handover learn` updated from earlier sessions); it must be of the config's
+layout. The handover fraction and the metric are not part of it: they choose
 which states of the same policy trigger the alarm, so changing them reuses
 the cached policy.
 """
@@ -33,4 +35,8 @@ def study_policy(config: Any, progress: Callable[[int, int], None] | None = None
     """
     if layout is None:
         layout = load_named_layout(config.layout, source=source)
+    if getattr(config, "policy", None):
+        from core.sim.policyfile import load_policy
+
+        return load_policy(config.policy, layout)
     return cached_policy(layout, config.seed, policy_settings(config), progress=progress, cache=cache)

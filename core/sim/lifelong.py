@@ -1,0 +1,343 @@
+"""The simulated lifelong protocol: sessions of supervised work, each followed by learning from its handovers
+(docs/method.md, "Learning from handovers").
+
+Per environment the robot starts from the paper's policy (the same draws as
+`handover evaluate` with the same seed). In each session it runs supervised
+rollouts from random evaluable starts (as the autonomy fraction does); at
+every flagged state a simulated supervisor answers with the shortest-path
+action (wrong, uniformly among the other two, with probability
+`supervisor_error`); then each learning method updates its own copy of the
+policy from that session's answers, and the next session starts from the
+updated policy.
+
+The deployed trigger keeps the threshold it had at session 0: per
+environment and metric, the score of the last state the paper's 15% rule
+flags on the initial policy. Flagged = score at or below it, so the share of
+flagged states can fall as confidence rises. The paper's rule (15% re-drawn
+each session) is reported beside it.
+
+Two baselines, both held to exactly the environment steps the first method
+spent in the same session and environment: `more_training` (no human input;
+Q-learning from random evaluable starts) and `random_supervisor` (the first
+method, learning from a supervisor who answers uniformly at random; its
+continued Q-learning starts at its own labelled states).
+
+Every stream is keyed by (purpose, run, session, environment), so a run's
+numbers do not depend on which other methods run beside it; all runs see
+the same rollout starts in a given session.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import zlib
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from core import __version__
+from core.errors import InputError, shown
+from core.sim.config import Settings, settings_to_dict
+from core.sim.evaluate import _nanmean, autonomy_rollouts, chunk_size, confusion, rates
+from core.sim.layout import Layout
+from core.sim.learn import METHODS, LearnConfig, batch_counts, learn_batch
+from core.sim.metrics import METRICS, compute_scores, greedy_actions
+from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
+from core.sim.train import TrainedTables, continue_training, train_batch
+from core.sim.trigger import below_threshold, flag_unconfident
+from core.sim.world import EnvSpec, World, draw_envs
+
+LIFELONG_SCHEMA = 1
+BASELINES = ("more_training", "random_supervisor")
+MAX_SESSIONS = 1_000
+Progress = Callable[[str, int, int], None]
+"""progress(stage, done, total)."""
+
+# Purposes of the keyed random streams (spawn keys beyond the evaluation's four children).
+_STARTS, _SUPERVISOR, _LEARN, _BOOTSTRAP = 1001, 1002, 1003, 1004
+
+
+@dataclass(frozen=True)
+class LifelongConfig:
+    """Settings of the lifelong protocol (the simulation settings and `LearnConfig` come beside it)."""
+
+    sessions: int = 10
+    """Sessions of supervised rollouts, each followed by an update."""
+    methods: tuple[str, ...] = ("margin", "boltzmann")
+    """Learning methods compared (registry names); the first is the baselines' reference."""
+    supervisor_error: float = 0.0
+    """Probability that the simulated supervisor's answer is wrong (uniform among the other two actions)."""
+    metric: str = "hucb"
+    """Confidence metric of the deployed trigger."""
+
+    def validate(self) -> "LifelongConfig":
+        """Raise InputError on a value outside its domain; return self."""
+        if not 1 <= self.sessions <= MAX_SESSIONS:
+            raise InputError("--sessions", f"must be in [1, {MAX_SESSIONS:,}], got {shown(self.sessions)}")
+        if not self.methods:
+            raise InputError("--methods", "name at least one learning method")
+        for m in self.methods:
+            if m not in METHODS:
+                raise InputError("--methods", f"unknown learning method {shown(m)} (known: {', '.join(METHODS)})")
+        if len(set(self.methods)) != len(self.methods):
+            raise InputError("--methods", "a method is named twice")
+        if not (math.isfinite(self.supervisor_error) and 0.0 <= self.supervisor_error <= 1.0):
+            raise InputError("--supervisor-error", f"must be in [0, 1], got {shown(self.supervisor_error)}")
+        if self.metric not in METRICS:
+            raise InputError("--metric", f"unknown metric {shown(self.metric)} (known: {', '.join(METRICS)})")
+        return self
+
+
+@dataclass
+class _Run:
+    """One method or baseline on one chunk of environments: its tables and what it has cost so far."""
+
+    name: str
+    kind: str
+    tables: TrainedTables
+    aggregate: np.ndarray
+    human: np.ndarray
+    labels_used: np.ndarray
+    steps: np.ndarray
+    rows: list = field(default_factory=list)
+
+
+def _key(seed: int, *key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(int(k) for k in key)))
+
+
+def run_id(name: str) -> int:
+    """A stable number per run name (keys its random streams)."""
+    return zlib.crc32(name.encode())
+
+
+def fixed_thresholds(scores: dict[str, np.ndarray], evaluable: np.ndarray, fraction: float) -> dict[str, np.ndarray]:
+    """Per metric, (E,) thresholds: a state is flagged when its score is at or below (strictly below the next float)."""
+    out = {}
+    for name, sc in scores.items():
+        flagged = flag_unconfident(sc, evaluable, fraction)
+        top = np.where(flagged, sc, -np.inf).max(axis=1)
+        out[name] = np.nextafter(top, np.inf)
+    return out
+
+
+def _supervisor(kind: str, optimal: np.ndarray, error: float, rng: np.random.Generator):
+    """supervisor(rows, states) -> answers: the shortest-path action, wrong with probability `error`, or random."""
+    def answer(rows: np.ndarray, cur: np.ndarray) -> np.ndarray:
+        if kind == "random":
+            return np.minimum((rng.random(cur.shape) * 3).astype(np.int64), 2)
+        best = optimal[rows, cur]
+        if error <= 0.0:
+            return best
+        wrong = rng.random(cur.shape) < error
+        other = (best + 1 + (rng.random(cur.shape) < 0.5)) % 3
+        return np.where(wrong, other, best)
+
+    return answer
+
+
+def _session_starts(seed: int, session: int, lo: int, evaluable: np.ndarray, n: int) -> np.ndarray:
+    starts = np.empty((evaluable.shape[0], n), dtype=np.int64)
+    for i, ev in enumerate(evaluable):
+        states = np.flatnonzero(ev)
+        starts[i] = states[_key(seed, _STARTS, session, lo + i).integers(0, len(states), size=n)]
+    return starts
+
+
+def run_lifelong(layout: Layout, settings: Settings, learn: LearnConfig, loop: LifelongConfig,
+                 progress: Progress | None = None) -> dict:
+    """Run the protocol; return the results document (schema 1, README "Closing the loop")."""
+    t_wall = time.perf_counter()
+    learn = learn.validate()
+    loop = loop.validate()
+    ev = settings.evaluate
+    world = World(layout)
+    master = np.random.default_rng(ev.seed)
+    env_rng, train_rng, _metric_rng, _auto_rng = master.spawn(4)  # the evaluation's streams: the same policies
+    envs = draw_envs(layout, ev.envs, env_rng)
+    names = list(loop.methods) + list(BASELINES)
+    per_env: dict[str, list[dict[str, list]]] = {n: [] for n in names}
+    size = chunk_size(world, settings)
+    total = len(envs) * (loop.sessions + 1) * len(names)
+    done = [0]
+    for lo in range(0, len(envs), size):
+        batch = envs[lo:lo + size]
+        chunk = _run_chunk(world, batch, lo, settings, learn, loop, train_rng, progress, done, total)
+        for n in names:
+            per_env[n].append(chunk[n])
+    runs = {}
+    for n in names:
+        joined = _join(per_env[n], loop.sessions + 1)
+        runs[n] = {"kind": "baseline" if n in BASELINES else "method",
+                   "per_session": [_summary(s, d) for s, d in enumerate(joined)]}
+    return {
+        "schema": LIFELONG_SCHEMA,
+        "app_version": __version__,
+        "layout": layout.name,
+        "config": _config(settings, learn, loop),
+        "envs": len(envs),
+        "sessions": loop.sessions,
+        "runs": runs,
+        "comparison": _comparison(per_env, loop),
+        "seconds": time.perf_counter() - t_wall,
+    }
+
+
+def _join(chunks: list[list[dict]], n_sessions: int) -> list[dict[str, np.ndarray]]:
+    """Per session, the per-environment arrays of every chunk joined."""
+    return [{k: np.concatenate([c[s][k] for c in chunks]) for k in chunks[0][s]} for s in range(n_sessions)]
+
+
+def _config(settings: Settings, learn: LearnConfig, loop: LifelongConfig) -> dict:
+    cfg = settings_to_dict(settings)
+    cfg["learn"] = {k: getattr(learn, k) for k in LearnConfig.__dataclass_fields__}
+    cfg["lifelong"] = {"sessions": loop.sessions, "methods": list(loop.methods),
+                       "supervisor_error": loop.supervisor_error, "metric": loop.metric,
+                       "baselines": list(BASELINES), "reference_method": loop.methods[0]}
+    cfg.update(envs=settings.evaluate.envs, episodes=settings.train.episodes, seed=settings.evaluate.seed)
+    return cfg
+
+
+def _run_chunk(world: World, envs: list[EnvSpec], lo: int, settings: Settings, learn: LearnConfig,
+               loop: LifelongConfig, train_rng: np.random.Generator, progress: Progress | None,
+               done: list[int], total: int) -> dict[str, list[dict]]:
+    ev = settings.evaluate
+    seed = ev.seed
+    E, S = len(envs), world.n_states
+    def trained(n: int, _total: int) -> None:
+        if progress:
+            progress("train", lo * settings.train.episodes + n, total_episodes)
+
+    total_episodes = settings.evaluate.envs * settings.train.episodes
+    tables0 = train_batch(world, envs, settings, train_rng, progress=trained)
+    evaluable = evaluable_masks(world, envs)
+    _, optimal = shortest_paths(world, envs)
+    scores0 = compute_scores(tables0, settings, _key(seed, _BOOTSTRAP, 0, 0, lo))
+    thresholds = fixed_thresholds(scores0, evaluable, settings.handover.fraction)
+    names = list(loop.methods) + list(BASELINES)
+    reference = loop.methods[0]
+    ref_steps: list[np.ndarray] = []
+    out: dict[str, list[dict]] = {}
+    for name in names:
+        kind = "baseline" if name in BASELINES else "method"
+        run = _Run(name, kind, tables0.copy(), np.zeros((E, S, 3), dtype=np.int64),
+                   np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64))
+        rid = run_id(name)
+        method = METHODS[reference if name == "random_supervisor" else (name if kind == "method" else reference)]
+        for k in range(loop.sessions + 1):
+            scores = scores0 if k == 0 else compute_scores(run.tables, settings, _key(seed, _BOOTSTRAP, rid, k, lo))
+            actions = greedy_actions(run.tables.q)
+            accurate = rollout_accuracy(world, envs, actions, ev.horizon) & evaluable
+            starts = _session_starts(seed, k, lo, evaluable, ev.autonomy_starts)
+            sup_kind = "random" if name == "random_supervisor" else "shortest"
+            supervisor = _supervisor(sup_kind, optimal, loop.supervisor_error, _key(seed, _SUPERVISOR, rid, k, lo))
+            trig = scores[loop.metric]
+            flagged = below_threshold(trig, evaluable, thresholds[loop.metric])
+            deployed = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
+                                         ev.autonomy_max_steps, None, starts, supervisor=supervisor,
+                                         record=k < loop.sessions)
+            frac_flagged = flag_unconfident(trig, evaluable, settings.handover.fraction)
+            paper_rule = autonomy_rollouts(world, envs, actions, frac_flagged, optimal, evaluable,
+                                           ev.autonomy_starts, ev.autonomy_max_steps, None, starts,
+                                           supervisor=_supervisor(sup_kind, optimal, loop.supervisor_error,
+                                                                  _key(seed, _SUPERVISOR, rid, k, lo)))
+            row = {
+                "accuracy": accurate.sum(axis=1) / evaluable.sum(axis=1),
+                "human": deployed["human"], "robot": deployed["robot"],
+                "paper_human": paper_rule["human"], "paper_robot": paper_rule["robot"],
+                "human_cum": run.human.copy(), "labels_cum": run.labels_used.copy(), "steps_cum": run.steps.copy(),
+            }
+            for key, val in confusion(accurate, flagged, evaluable).items():
+                row[key] = val
+            for key, val in confusion(accurate, frac_flagged, evaluable).items():
+                row[f"paper_{key}"] = val
+            for m in METRICS:
+                row[f"flagged_{m}"] = below_threshold(scores[m], evaluable, thresholds[m]).sum(axis=1) / evaluable.sum(axis=1)
+            run.rows.append(row)
+            done[0] += E
+            if progress:
+                progress("sessions", done[0], total)
+            if k == loop.sessions:
+                break
+            new = batch_counts(E, S, deployed["label_env"], deployed["label_state"], deployed["label_action"])
+            given = new.sum(axis=(1, 2))
+            run.human += given
+            rngs = [_key(seed, _LEARN, rid, k, lo + i) for i in range(E)]
+            if name == "more_training":
+                took = continue_training(world, envs, run.tables, settings, rngs, steps=ref_steps[k])
+            else:
+                run.aggregate += new
+                run.labels_used += given
+                budget = ref_steps[k] if name == "random_supervisor" else None
+                took = learn_batch(world, envs, run.tables, new, run.aggregate, method, learn, settings, rngs,
+                                   steps=budget)
+                if name == reference:
+                    ref_steps.append(took)
+            run.steps += took
+        out[name] = run.rows
+    return out
+
+
+def _summary(session: int, d: dict[str, np.ndarray]) -> dict:
+    """One row of per_session: means over environments (pooled where a share of states is asked)."""
+    r = rates({k: d[k] for k in ("tp", "fn", "tn", "fp")})
+    pr = rates({k: d[f"paper_{k}"] for k in ("tp", "fn", "tn", "fp")})
+
+    def per100(human, robot):
+        tot = human + robot
+        return _nanmean(np.divide(100.0 * human, tot, out=np.full(tot.shape, np.nan), where=tot > 0))
+
+    def flagged_accurate(fn, tn):
+        n = int(fn.sum() + tn.sum())
+        return float(fn.sum() / n) if n else None
+
+    return {
+        "session": session,
+        "accuracy": float(d["accuracy"].mean()),
+        "handovers_per_100": per100(d["human"], d["robot"]),
+        "hucb_tnr": _nanmean(r["tnr"]),
+        "hucb_tpr": _nanmean(r["tpr"]),
+        "flagged_accurate_share": flagged_accurate(d["fn"], d["tn"]),
+        "human_actions": float(d["human_cum"].mean()),
+        "env_steps": float(d["steps_cum"].mean()),
+        "labels_used": float(d["labels_cum"].mean()),
+        "flagged_share": {m: float(d[f"flagged_{m}"].mean()) for m in METRICS},
+        "paper_rule": {
+            "handovers_per_100": per100(d["paper_human"], d["paper_robot"]),
+            "hucb_tnr": _nanmean(pr["tnr"]),
+            "hucb_tpr": _nanmean(pr["tpr"]),
+            "flagged_accurate_share": flagged_accurate(d["paper_fn"], d["paper_tn"]),
+        },
+    }
+
+
+def _comparison(per_env: dict[str, list[list[dict]]], loop: LifelongConfig) -> dict:
+    """Paired per-environment differences at the last session, every run against more_training."""
+    last = loop.sessions
+    base = _join(per_env["more_training"], last + 1)[last]
+    out = {}
+    for name in per_env:
+        if name == "more_training":
+            continue
+        d = _join(per_env[name], last + 1)[last]
+        entry = {}
+        for key, a, b in (("accuracy", d["accuracy"], base["accuracy"]),
+                          ("handovers_per_100", _rate(d), _rate(base))):
+            diff = a - b
+            diff = diff[~np.isnan(diff)]
+            n = len(diff)
+            sd = float(diff.std(ddof=1)) if n > 1 else 0.0
+            half = 1.96 * sd / math.sqrt(n) if n > 1 else 0.0
+            entry[key] = {"mean_diff": float(diff.mean()) if n else None, "sd": sd,
+                          "ci95": [float(diff.mean() - half), float(diff.mean() + half)] if n else None,
+                          "better": int((diff > 0).sum() if key == "accuracy" else (diff < 0).sum()),
+                          "worse": int((diff < 0).sum() if key == "accuracy" else (diff > 0).sum()), "envs": n}
+        out[name] = entry
+    return {"against": "more_training", "session": last, "runs": out}
+
+
+def _rate(d: dict[str, np.ndarray]) -> np.ndarray:
+    tot = d["human"] + d["robot"]
+    return np.divide(100.0 * d["human"], tot, out=np.full(tot.shape, np.nan), where=tot > 0)

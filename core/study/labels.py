@@ -1,0 +1,136 @@
+"""The human's actions at handovers in session logs, as handover records to learn from
+(docs/method.md, "Learning from handovers").
+
+Every `human_action` event of a round is a label: an answer to the robot's
+alarm (it carries `latency_s`) or a step driven while the human held control
+(Space). The session's policy is rebuilt from the log (its layout, seed and
+training budget, or the policy file its config named) or given, and must be
+the one the log's `policy.sha256` names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from core.errors import InputError, shown
+from core.sim.learn import HandoverRecord
+from core.sim.layout import Layout, layout_from_dict
+from core.sim.world import ACTIONS, World
+
+
+@dataclass(frozen=True)
+class SessionLabels:
+    """The labels of one session log and what identifies its policy."""
+
+    path: str
+    """The log file."""
+    records: list[HandoverRecord]
+    """Every human action of its rounds, in order."""
+    sha256: str
+    """Hash of the policy the session ran."""
+    layout: dict
+    """The logged layout (name, map, start_heading)."""
+    config: dict
+    """The logged study config."""
+
+
+def read_session_labels(path: str | Path) -> SessionLabels:
+    """Read one session record (`P07.json`, or its journal `P07.jsonl`) and take its labels; InputError if unusable."""
+    from core.study.session import load_session, recover_session
+
+    path = Path(path)
+    data = recover_session(path) if path.suffix == ".jsonl" else load_session(path)
+    return labels_of(data, path)
+
+
+def labels_of(data: dict, source: str | Path) -> SessionLabels:
+    """The labels of a validated session record."""
+    layout = data.get("layout") or {}
+    world = World(layout_from_dict(dict(layout), f"{source} (logged layout)"))
+    records: list[HandoverRecord] = []
+    for k, rnd in enumerate(data.get("rounds") or []):
+        for j, ev in enumerate(rnd.get("events") or []):
+            if ev.get("type") != "human_action":
+                continue
+            where = f"rounds[{k}].events[{j}]"
+            state, letter, after = ev.get("state_from"), ev.get("action"), ev.get("state_to")
+            if not _state_ok(state, world):
+                raise InputError(source, f"{where}: state_from {shown(state)} is not a free cell's state of the logged layout")
+            if letter not in ACTIONS:
+                raise InputError(source, f"{where}: action {shown(letter)} is not one of {', '.join(ACTIONS)}")
+            if after is not None and not _state_ok(after, world):
+                raise InputError(source, f"{where}: state_to {shown(after)} is not a free cell's state of the logged layout")
+            records.append(HandoverRecord(state=int(state), action=ACTIONS.index(letter),
+                                          state_to=None if after is None else int(after),
+                                          source="alarm" if "latency_s" in ev else "control"))
+    return SessionLabels(path=str(source), records=records, sha256=str(data["policy"]["sha256"]),
+                         layout={k: layout.get(k) for k in ("name", "map", "start_heading")},
+                         config=dict(data.get("config") or {}))
+
+
+def _state_ok(x: Any, world: World) -> bool:
+    return (isinstance(x, int) and not isinstance(x, bool) and 0 <= x < world.n_states
+            and bool(world.free[world.cell_of[x]]))
+
+
+def check_same_policy(logs: list[SessionLabels]) -> None:
+    """Refuse, naming the file, logs of another layout or another policy than the first."""
+    first = logs[0]
+    for log in logs[1:]:
+        if log.layout["map"] != first.layout["map"] or log.layout["start_heading"] != first.layout["start_heading"]:
+            raise InputError(log.path, f"ran layout {shown(log.layout['name'])}, not the layout of {first.path} "
+                             f"({shown(first.layout['name'])}); learn from one policy's logs at a time")
+        if log.sha256 != first.sha256:
+            raise InputError(log.path, f"ran policy {log.sha256[:12]}, not {first.sha256[:12]} like {first.path}; "
+                             "learn from one policy's logs at a time")
+
+
+def session_policy(log: SessionLabels, policy_path: str | Path | None = None,
+                   progress: Callable[[int, int], None] | None = None, cache: Path | None = None):
+    """The policy the session ran: the file given, the one its config named, or retrained (cached).
+
+    Refused, naming the file, when it is not the policy the log's hash names.
+    """
+    from core.sim.policyfile import load_policy
+    from core.study.config import study_config_from_dict
+    from core.study.policy import policy_settings, study_policy
+
+    logged = _logged_layout(log)
+    if policy_path is not None:
+        layout = logged
+        policy = load_policy(policy_path)
+        if policy.layout.grid != layout.grid or policy.layout.start_heading != layout.start_heading:
+            raise InputError(log.path, f"ran layout {shown(layout.name)}; {policy_path} is a policy of layout "
+                             f"{shown(policy.layout.name)}")
+        if policy.sha256 != log.sha256:
+            raise InputError(log.path, f"ran policy {log.sha256[:12]}; {policy_path} is policy {policy.sha256[:12]}")
+        return policy
+    config = study_config_from_dict(log.config, f"{log.path} (logged config)")
+    layout = _config_layout(config, logged)
+    if config.policy and not Path(config.policy).is_file():
+        raise InputError(log.path, f"ran the policy file {config.policy}, which is not there; give it with --policy")
+    policy = study_policy(config, progress=progress, cache=cache, layout=layout)
+    if policy.sha256 != log.sha256:
+        made = config.policy or f"training seed {config.seed}, {policy_settings(config).train.episodes} episodes"
+        raise InputError(log.path, f"ran policy {log.sha256[:12]}, but {made} gives {policy.sha256[:12]} "
+                         "(another version?); give the session's policy file with --policy")
+    return policy
+
+
+def _logged_layout(log: SessionLabels) -> Layout:
+    return layout_from_dict(dict(log.layout), f"{log.path} (logged layout)")
+
+
+def _config_layout(config, logged: Layout) -> Layout:
+    """The config's layout file when it still holds the logged maze (its description is part of the
+    policy's hash, and logs do not keep it), else the logged layout."""
+    from core.sim.layout import load_named_layout
+
+    try:
+        layout = load_named_layout(config.layout)
+    except InputError:
+        return logged
+    same = layout.grid == logged.grid and layout.start_heading == logged.start_heading
+    return layout if same else logged

@@ -1,0 +1,94 @@
+"""`handover learn`: update a session's policy from the human actions at its handovers."""
+
+from __future__ import annotations
+
+from ._common import progress_bar
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "learn",
+        help="update the policy of study sessions from the human actions at their handovers (.npz)",
+        description="Take every human action from session logs (answers to alarms, and steps driven while "
+        "holding control), rebuild the sessions' policy (or load it with --policy; it must be the one the "
+        "logs name by hash) and update it with a learning method; the Q-values, the greedy actions and all "
+        "four confidence maps come out of the updated training tables. Prints what changed and writes a "
+        "policy file that `handover demo --policy` and a study config's `policy:` accept.",
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG", help="session records (ID.json) or journals (ID.jsonl), or folders of them")
+    p.add_argument("--policy", metavar="FILE", help="the sessions' policy file (default: rebuilt from the logs, cached)")
+    p.add_argument("--out", metavar="FILE", required=True, help="updated policy file to write (.npz)")
+    p.add_argument("--method", default="margin", metavar="M", help="learning method: margin (default) or boltzmann")
+    p.add_argument("--seed", type=int, default=0, help="seed of the update's draws (default 0)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="learn.KEY=VALUE",
+                   help="override a learning setting, e.g. --set learn.margin=2 (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from core.errors import InputError
+    from core.files import check_writable
+    from core.sim.learn import get_method, update_policy
+    from core.sim.policyfile import save_policy
+    from core.study.labels import check_same_policy, read_session_labels, session_policy
+
+    from .lifelong import learn_config
+
+    if args.seed < 0:
+        raise InputError("--seed", f"must be >= 0, got {args.seed}")
+    get_method(args.method)
+    config = learn_config(args.overrides)
+    out = check_writable(args.out, "policy file", "--out")
+    files = _log_files(args.logs)
+    if args.policy is not None and Path(args.policy).resolve() == out.resolve():
+        raise InputError(args.out, "--out would overwrite the --policy file; write the update elsewhere")
+    logs = [read_session_labels(f) for f in files]
+    check_same_policy(logs)
+    records = [r for log in logs for r in log.records]
+    if not records:
+        raise InputError(files[0] if len(files) == 1 else "LOGS", "no human actions at handovers in these logs: nothing to learn")
+    with progress_bar("rebuilding the sessions' policy", not args.quiet) as update:
+        policy = session_policy(logs[0], args.policy, progress=update)
+        new, report = update_policy(policy, records, args.method, config, seed=args.seed, progress=update)
+    save_policy(new, out)
+    _print_report(policy, new, report, records, logs, out)
+    return 0
+
+
+def _log_files(paths: list[str]) -> list:
+    """Files named, plus every session record (*.json) under folders named."""
+    from core.analysis.logs import collect_files
+
+    return collect_files(paths)
+
+
+def _print_report(old, new, report, records, logs, out) -> None:
+    import numpy as np
+
+    from core.sim.lifelong import fixed_thresholds
+    from core.sim.trigger import below_threshold
+
+    alarms = sum(r.source == "alarm" for r in records)
+    ev = old.evaluable
+    n_ev = int(ev.sum())
+    fraction = old.settings.handover.fraction
+    print(f"learned from {report.labels} human actions in {len(logs)} session log{'s' if len(logs) != 1 else ''} "
+          f"({alarms} answers to alarms, {report.labels - alarms} while holding control) at "
+          f"{report.labelled_states} states; method {report.method}, {report.steps:,} steps of continued Q-learning")
+    print(f"greedy action changed in {len(report.changed_states)} of {n_ev} evaluable states "
+          f"({report.changed_at_labels} of the {report.labelled_states} labelled ones); labels the greedy action "
+          f"agrees with: {report.agree_before} -> {report.agree_after} of {report.labels}")
+    print(f"accuracy {100 * old.accuracy:.1f}% -> {100 * new.accuracy:.1f}% of {n_ev} evaluable states")
+    for metric in ("hucb",):
+        before = old.unconfident(metric, fraction)
+        after = new.unconfident(metric, fraction)
+        s_old = np.nan_to_num(old.scores[metric], nan=np.inf)[None]
+        thr = fixed_thresholds({metric: s_old}, ev[None], fraction)[metric]
+        kept = below_threshold(np.nan_to_num(new.scores[metric], nan=np.inf)[None], ev[None], thr)[0]
+        print(f"HUCB flags, {fraction:.0%} rule: {int(before.sum())} -> {int(after.sum())} states "
+              f"({int((before & ~old.accurate).sum())} -> {int((after & ~new.accurate).sum())} of them inaccurate); "
+              f"at the old policy's threshold: {int(before.sum())} -> {int(kept.sum())} states")
+    print(f"wrote {out} (policy {new.sha256[:12]}, from {old.sha256[:12]})")

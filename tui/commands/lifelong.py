@@ -1,0 +1,158 @@
+"""`handover lifelong`: the simulated lifelong protocol, learning from handovers against its baselines."""
+
+from __future__ import annotations
+
+from ._common import add_layout_arg, layout_from_args, progress_bar, settings_from_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "lifelong",
+        help="sessions of supervised rollouts, each followed by learning from its handovers, against two baselines",
+        description="Per environment, start from the paper's policy; in each session run supervised rollouts "
+        "where a simulated supervisor answers every handover, update the policy with each learning method, and "
+        "re-evaluate. The deployed trigger keeps its session-0 threshold; the paper's 15% rule is reported "
+        "beside it. Baselines at equal environment steps: more training (no human input) and a random "
+        "supervisor.",
+    )
+    add_layout_arg(p)
+    p.add_argument("--envs", type=int, default=None, help="environments (default 200)")
+    p.add_argument("--sessions", type=int, default=10, help="sessions, each followed by an update (default 10)")
+    p.add_argument("--methods", default=None, metavar="M[,M...]",
+                   help="learning methods to compare, the first is the baselines' reference (default margin,boltzmann)")
+    p.add_argument("--supervisor-error", type=float, default=0.0, metavar="P",
+                   help="probability that the simulated supervisor answers wrongly (default 0)")
+    p.add_argument("--metric", default="hucb", help="confidence metric of the deployed trigger (default hucb)")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes of the initial policies (default 9000)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random draw (default 0)")
+    p.add_argument("--out", metavar="FILE", help="write the results JSON here")
+    p.add_argument("--plot", metavar="PNG", help="write the figure (accuracy and handovers over sessions) here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--config", metavar="FILE",
+                   help="YAML experiment file of simulation settings (sections train, hucb, gaussian, handover, evaluate)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one setting, e.g. --set learn.margin=2 or --set train.alpha=0.01 (repeatable)")
+    p.set_defaults(run=run)
+
+
+def learn_config(overrides: list[str] | None):
+    """The learning settings: defaults with the `learn.KEY=VALUE` overrides, validated."""
+    from core.settings import apply_mapping, parse_overrides
+    from core.sim.learn import LearnConfig
+
+    learn = [o for o in overrides or [] if o.strip().startswith("learn.")]
+    changes = parse_overrides([o.strip()[len("learn."):] for o in learn], depth=1)
+    return apply_mapping(LearnConfig(), changes, "--set", prefix="learn.").validate("--set")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from core.errors import InputError
+    from core.files import check_writable
+    from core.sim.figures import figure_format
+    from core.sim.lifelong import LifelongConfig, run_lifelong
+
+    learn = learn_config(args.overrides)
+    args.overrides = [o for o in args.overrides if not o.strip().startswith("learn.")]
+    settings = settings_from_args(args, **{"evaluate.envs": ("--envs", args.envs),
+                                           "train.episodes": ("--episodes", args.episodes),
+                                           "evaluate.seed": ("--seed", args.seed)})
+    methods = tuple(m.strip() for m in args.methods.split(",")) if args.methods else LifelongConfig.methods
+    loop = LifelongConfig(sessions=args.sessions, methods=methods, supervisor_error=args.supervisor_error,
+                          metric=args.metric).validate()
+    layout = layout_from_args(args)
+    if args.out is not None:
+        check_writable(args.out, "results JSON", "--out")
+    if args.plot is not None:
+        check_writable(args.plot, "figure", "--plot")
+        figure_format(args.plot)
+    if args.out is not None and args.plot is not None and Path(args.out).resolve() == Path(args.plot).resolve():
+        raise InputError(args.plot, "--out and --plot name the same file")
+    with progress_bar("sessions", not args.quiet) as update:
+        def progress(stage, done, total):
+            update(done, total, "training the initial policies" if stage == "train" else "sessions")
+
+        results = run_lifelong(layout, settings, learn, loop, progress)
+    print_results(results)
+    if args.out is not None:
+        import json
+
+        from core.files import write_output
+
+        write_output(Path(args.out), (json.dumps(results, indent=2) + "\n").encode(), "results JSON")
+        print(f"results written to {args.out}")
+    if args.plot is not None:
+        from core.sim.figures import plot_lifelong
+
+        plot_lifelong(results, args.plot)
+        print(f"figure written to {args.plot}")
+    return 0
+
+
+def _f(x, scale: float = 100.0, digits: int = 1) -> str:
+    return "-" if x is None else f"{scale * x:.{digits}f}"
+
+
+SHORT = {"margin": "margin", "boltzmann": "boltz.", "more_training": "more", "random_supervisor": "random"}
+
+
+def print_results(results: dict) -> None:
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    cfg = results["config"]
+    ll = cfg["lifelong"]
+    console = Console()
+    console.print(
+        f"[bold]{results['layout']}[/]: {results['envs']} environments x {cfg['episodes']} episodes, seed {cfg['seed']}, "
+        f"{results['sessions']} sessions of {cfg['evaluate']['autonomy_starts']} supervised rollouts per environment; "
+        f"trigger {ll['metric']} at its session-0 threshold; supervisor error {ll['supervisor_error']:g}; "
+        f"{results['seconds']:.1f} s")
+    runs = results["runs"]
+    names = list(runs)
+    label = {n: SHORT.get(n, n) for n in names}
+    per = Table(title="Per session: mean accuracy, % | handovers per 100 actions", box=box.SIMPLE_HEAD, pad_edge=False,
+                padding=(0, 1))
+    per.add_column("s", justify="right")
+    for n in names:
+        per.add_column(label[n], justify="right")
+    per.add_column("|")
+    for n in names:
+        per.add_column(label[n], justify="right")
+    for k in range(results["sessions"] + 1):
+        rows = [runs[n]["per_session"][k] for n in names]
+        per.add_row(str(k), *(_f(r["accuracy"]) for r in rows), "|",
+                    *(_f(r["handovers_per_100"], 1.0, 2) for r in rows))
+    console.print(per)
+    last = Table(title=f"After session {results['sessions']}, deployed threshold (%, except h/100, human, steps)",
+                 box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
+    for col in ("run", "acc", "h/100", "TNR", "TPR", "fl.acc", "flagged", "human", "steps"):
+        last.add_column(col, justify="left" if col == "run" else "right", no_wrap=True)
+    for n in names:
+        r = runs[n]["per_session"][-1]
+        last.add_row(label[n], _f(r["accuracy"]), _f(r["handovers_per_100"], 1.0, 2), _f(r["hucb_tnr"]),
+                     _f(r["hucb_tpr"]), _f(r["flagged_accurate_share"]), _f(r["flagged_share"][ll["metric"]]),
+                     f"{r['human_actions']:.0f}", f"{r['env_steps']:,.0f}")
+    console.print(last)
+    paper = Table(title=f"After session {results['sessions']}, the paper's {cfg['handover']['fraction']:.0%} rule "
+                  "re-drawn each session (%, except h/100)", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
+    for col in ("run", "h/100", "TNR", "TPR", "fl.acc"):
+        paper.add_column(col, justify="left" if col == "run" else "right", no_wrap=True)
+    for n in names:
+        p = runs[n]["per_session"][-1]["paper_rule"]
+        paper.add_row(label[n], _f(p["handovers_per_100"], 1.0, 2), _f(p["hucb_tnr"]), _f(p["hucb_tpr"]),
+                      _f(p["flagged_accurate_share"]))
+    console.print(paper)
+    console.print("more = more_training, random = random_supervisor (baselines); fl.acc: share of the flagged "
+                  "states whose action is in fact accurate; human, steps: human actions and environment steps "
+                  "per environment, spent up to this session's policy")
+    comp = results["comparison"]
+    for n, c in comp["runs"].items():
+        a, h = c["accuracy"], c["handovers_per_100"]
+        console.print(
+            f"{n} - {comp['against']}, session {comp['session']}: accuracy {100 * a['mean_diff']:+.2f} pp "
+            f"(95% CI {100 * a['ci95'][0]:+.2f} to {100 * a['ci95'][1]:+.2f}; higher in {a['better']}, lower in "
+            f"{a['worse']} of {a['envs']} envs), handovers per 100 {h['mean_diff']:+.2f} "
+            f"({h['ci95'][0]:+.2f} to {h['ci95'][1]:+.2f})")
