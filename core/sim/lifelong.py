@@ -95,13 +95,21 @@ class _Run:
     """One method or baseline on one chunk of environments: its tables and what it has cost so far."""
 
     name: str
+    """Run name."""
     kind: str
+    """`method` or `baseline`."""
     tables: TrainedTables
+    """Its copy of the training tables."""
     aggregate: np.ndarray
+    """(E, S, 3) every label learned from so far."""
     human: np.ndarray
+    """(E,) human actions given so far."""
     labels_used: np.ndarray
+    """(E,) human actions learned from so far."""
     steps: np.ndarray
+    """(E,) continued Q-learning steps so far."""
     rows: list = field(default_factory=list)
+    """Per session, the per-environment measures."""
 
 
 def _key(seed: int, *key: int) -> np.random.Generator:
@@ -200,84 +208,127 @@ def _config(settings: Settings, learn: LearnConfig, loop: LifelongConfig) -> dic
     return cfg
 
 
+@dataclass
+class _Chunk:
+    """What every run of a chunk of environments shares: the initial policies, the thresholds, the starts."""
+
+    world: World
+    envs: list[EnvSpec]
+    lo: int
+    settings: Settings
+    learn: LearnConfig
+    loop: LifelongConfig
+    tables0: TrainedTables
+    scores0: dict[str, np.ndarray]
+    evaluable: np.ndarray
+    optimal: np.ndarray
+    thresholds: dict[str, np.ndarray]
+    starts: list[np.ndarray]
+    ref_steps: list[np.ndarray] = field(default_factory=list)
+    """Per session, the reference method's continued Q-learning steps per environment (the baselines' budget)."""
+
+
 def _run_chunk(world: World, envs: list[EnvSpec], lo: int, settings: Settings, learn: LearnConfig,
                loop: LifelongConfig, train_rng: np.random.Generator, progress: Progress | None,
                done: list[int], total: int) -> dict[str, list[dict]]:
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
     ev = settings.evaluate
-    seed = ev.seed
-    E, S = len(envs), world.n_states
+    total_episodes = ev.envs * settings.train.episodes
+
     def trained(n: int, _total: int) -> None:
         if progress:
             progress("train", lo * settings.train.episodes + n, total_episodes)
 
-    total_episodes = settings.evaluate.envs * settings.train.episodes
     tables0 = train_batch(world, envs, settings, train_rng, progress=trained)
     evaluable = evaluable_masks(world, envs)
     _, optimal = shortest_paths(world, envs)
-    scores0 = compute_scores(tables0, settings, _key(seed, _BOOTSTRAP, 0, 0, lo))
-    thresholds = fixed_thresholds(scores0, evaluable, settings.handover.fraction)
-    names = list(loop.methods) + list(BASELINES)
-    reference = loop.methods[0]
-    ref_steps: list[np.ndarray] = []
-    out: dict[str, list[dict]] = {}
-    for name in names:
-        kind = "baseline" if name in BASELINES else "method"
-        run = _Run(name, kind, tables0.copy(), np.zeros((E, S, 3), dtype=np.int64),
-                   np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64))
-        rid = run_id(name)
-        method = METHODS[reference if name == "random_supervisor" else (name if kind == "method" else reference)]
-        for k in range(loop.sessions + 1):
-            scores = scores0 if k == 0 else compute_scores(run.tables, settings, _key(seed, _BOOTSTRAP, rid, k, lo))
-            actions = greedy_actions(run.tables.q)
-            accurate = rollout_accuracy(world, envs, actions, ev.horizon) & evaluable
-            starts = _session_starts(seed, k, lo, evaluable, ev.autonomy_starts)
-            sup_kind = "random" if name == "random_supervisor" else "shortest"
-            supervisor = _supervisor(sup_kind, optimal, loop.supervisor_error, _key(seed, _SUPERVISOR, rid, k, lo))
-            trig = scores[loop.metric]
-            flagged = below_threshold(trig, evaluable, thresholds[loop.metric])
-            deployed = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
-                                         ev.autonomy_max_steps, None, starts, supervisor=supervisor,
-                                         record=k < loop.sessions)
-            frac_flagged = flag_unconfident(trig, evaluable, settings.handover.fraction)
-            paper_rule = autonomy_rollouts(world, envs, actions, frac_flagged, optimal, evaluable,
-                                           ev.autonomy_starts, ev.autonomy_max_steps, None, starts,
-                                           supervisor=_supervisor(sup_kind, optimal, loop.supervisor_error,
-                                                                  _key(seed, _SUPERVISOR, rid, k, lo)))
-            row = {
-                "accuracy": accurate.sum(axis=1) / evaluable.sum(axis=1),
-                "human": deployed["human"], "robot": deployed["robot"],
-                "paper_human": paper_rule["human"], "paper_robot": paper_rule["robot"],
-                "human_cum": run.human.copy(), "labels_cum": run.labels_used.copy(), "steps_cum": run.steps.copy(),
-            }
-            for key, val in confusion(accurate, flagged, evaluable).items():
-                row[key] = val
-            for key, val in confusion(accurate, frac_flagged, evaluable).items():
-                row[f"paper_{key}"] = val
-            for m in METRICS:
-                row[f"flagged_{m}"] = below_threshold(scores[m], evaluable, thresholds[m]).sum(axis=1) / evaluable.sum(axis=1)
-            run.rows.append(row)
-            done[0] += E
+    scores0 = compute_scores(tables0, settings, _key(ev.seed, _BOOTSTRAP, 0, 0, lo))
+    chunk = _Chunk(world, envs, lo, settings, learn, loop, tables0, scores0, evaluable, optimal,
+                   fixed_thresholds(scores0, evaluable, settings.handover.fraction),
+                   [_session_starts(ev.seed, k, lo, evaluable, ev.autonomy_starts) for k in range(loop.sessions + 1)])
+    lock = threading.Lock()
+
+    def session_done() -> None:
+        with lock:
+            done[0] += len(envs)
             if progress:
                 progress("sessions", done[0], total)
-            if k == loop.sessions:
-                break
-            new = batch_counts(E, S, deployed["label_env"], deployed["label_state"], deployed["label_action"])
-            given = new.sum(axis=(1, 2))
-            run.human += given
-            rngs = [_key(seed, _LEARN, rid, k, lo + i) for i in range(E)]
-            if name == "more_training":
-                took = continue_training(world, envs, run.tables, settings, rngs, steps=ref_steps[k])
-            else:
-                run.aggregate += new
-                run.labels_used += given
-                budget = ref_steps[k] if name == "random_supervisor" else None
-                took = learn_batch(world, envs, run.tables, new, run.aggregate, method, learn, settings, rngs,
-                                   steps=budget)
-                if name == reference:
-                    ref_steps.append(took)
-            run.steps += took
-        out[name] = run.rows
+
+    # Runs are independent but for the baselines' budget, which the reference
+    # method sets: the methods first, then the baselines, two at a time (the
+    # heavy numpy work releases the GIL; every run draws from its own streams).
+    out: dict[str, list[dict]] = {}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for phase in (list(loop.methods), list(BASELINES)):
+            futures = {name: pool.submit(_run_one, chunk, name, session_done) for name in phase}
+            for name, f in futures.items():
+                out[name] = f.result()
     return out
+
+
+def _run_one(c: _Chunk, name: str, session_done: Callable[[], None]) -> list[dict]:
+    """Every session of one method or baseline on a chunk: per session, per-environment arrays."""
+    world, envs, settings, loop, ev = c.world, c.envs, c.settings, c.loop, c.settings.evaluate
+    seed = ev.seed
+    E, S = len(envs), world.n_states
+    kind = "baseline" if name in BASELINES else "method"
+    reference = loop.methods[0]
+    run = _Run(name, kind, c.tables0.copy(), np.zeros((E, S, 3), dtype=np.int64),
+               np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64))
+    rid = run_id(name)
+    method = METHODS[name if kind == "method" else reference]
+    sup_kind = "random" if name == "random_supervisor" else "shortest"
+    evaluable = c.evaluable
+    for k in range(loop.sessions + 1):
+        scores = c.scores0 if k == 0 else compute_scores(run.tables, settings, _key(seed, _BOOTSTRAP, rid, k, c.lo))
+        actions = greedy_actions(run.tables.q)
+        accurate = rollout_accuracy(world, envs, actions, ev.horizon) & evaluable
+        trig = scores[loop.metric]
+        flagged = below_threshold(trig, evaluable, c.thresholds[loop.metric])
+        deployed = autonomy_rollouts(
+            world, envs, actions, flagged, c.optimal, evaluable, ev.autonomy_starts, ev.autonomy_max_steps, None,
+            c.starts[k], supervisor=_supervisor(sup_kind, c.optimal, loop.supervisor_error,
+                                                _key(seed, _SUPERVISOR, rid, k, c.lo)),
+            record=k < loop.sessions)
+        frac_flagged = flag_unconfident(trig, evaluable, settings.handover.fraction)
+        paper_rule = autonomy_rollouts(
+            world, envs, actions, frac_flagged, c.optimal, evaluable, ev.autonomy_starts, ev.autonomy_max_steps, None,
+            c.starts[k], supervisor=_supervisor(sup_kind, c.optimal, loop.supervisor_error,
+                                                _key(seed, _SUPERVISOR, rid, k, c.lo)))
+        row = {
+            "accuracy": accurate.sum(axis=1) / evaluable.sum(axis=1),
+            "human": deployed["human"], "robot": deployed["robot"],
+            "paper_human": paper_rule["human"], "paper_robot": paper_rule["robot"],
+            "human_cum": run.human.copy(), "labels_cum": run.labels_used.copy(), "steps_cum": run.steps.copy(),
+        }
+        for key, val in confusion(accurate, flagged, evaluable).items():
+            row[key] = val
+        for key, val in confusion(accurate, frac_flagged, evaluable).items():
+            row[f"paper_{key}"] = val
+        for m in METRICS:
+            row[f"flagged_{m}"] = below_threshold(scores[m], evaluable, c.thresholds[m]).sum(axis=1) / evaluable.sum(axis=1)
+        run.rows.append(row)
+        session_done()
+        if k == loop.sessions:
+            break
+        new = batch_counts(E, S, deployed["label_env"], deployed["label_state"], deployed["label_action"])
+        given = new.sum(axis=(1, 2))
+        run.human += given
+        rngs = [_key(seed, _LEARN, rid, k, c.lo + i) for i in range(E)]
+        if name == "more_training":
+            took = continue_training(world, envs, run.tables, settings, rngs, steps=c.ref_steps[k])
+        else:
+            run.aggregate += new
+            run.labels_used += given
+            budget = c.ref_steps[k] if name == "random_supervisor" else None
+            took = learn_batch(world, envs, run.tables, new, run.aggregate, method, c.learn, settings, rngs,
+                               steps=budget)
+            if name == reference:
+                c.ref_steps.append(took)
+        run.steps += took
+    return run.rows
 
 
 def _summary(session: int, d: dict[str, np.ndarray]) -> dict:

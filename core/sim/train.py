@@ -299,6 +299,9 @@ def _continue_env(next_state, cell_of, goal, trap, starts, episodes, budget, max
     return steps
 
 
+INTERPRETED_STEPS = 100_000
+"""Continued training bounded by this many steps runs the interpreted loop (no numba start-up)."""
+
 _kernel_for_continue = _train_env
 """The kernel `_continue_env` calls: the interpreted one until `compiled_continue` compiles both."""
 _compiled_continue = None
@@ -341,12 +344,15 @@ def continue_training(
     state, no episode or no budget is left as it is.
     """
     cfg = settings.train
-    fn = compiled_continue()
     E = len(envs)
     if (episodes is None) == (steps is None):
         raise ValueError("give episodes or steps")
     count = np.asarray(episodes if episodes is not None else steps, dtype=np.int64)
     budget_mode = steps is not None
+    # A few thousand steps (one policy's update) run faster interpreted than
+    # numba takes to load; the two give identical tables (tests check it).
+    bound = int(np.maximum(count, 0).sum()) * (1 if budget_mode else cfg.max_steps)
+    fn = compiled_continue() if bound > INTERPRETED_STEPS or _compiled_continue is not None else _continue_env
     starts = starts if starts is not None else [None] * E
     goal = [world.cell_index(e.goal) for e in envs]
     trap = [world.cell_index(e.trap) if e.trap is not None else -1 for e in envs]
