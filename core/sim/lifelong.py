@@ -365,7 +365,7 @@ def _summary(session: int, d: dict[str, np.ndarray]) -> dict:
 
 
 def _comparison(per_env: dict[str, list[list[dict]]], loop: LifelongConfig) -> dict:
-    """Paired per-environment differences at the last session, every run against more_training."""
+    """Paired per-environment differences after the final session, every run against more_training."""
     last = loop.sessions
     base = _join(per_env["more_training"], last + 1)[last]
     out = {}

@@ -3,7 +3,7 @@
 A study config names a layout, a seed and a training budget; the policy is
 trained once per (layout, seed, episodes) and then loaded from the policy
 cache. A config may instead name a policy file (`policy:`, e.g. one that
-`handover learn` updated from earlier sessions); it must be of the config's
+`handover learn` updated from the logs of study sessions); it must be of the config's
 layout. The handover fraction and the metric are not part of it: they choose
 which states of the same policy trigger the alarm, so changing them reuses
 the cached policy.
