@@ -78,7 +78,7 @@ def plot_lifelong(results: dict, path: str | Path) -> Path:
     spare = iter(["#7d3c98", "#16a085", "#d35400", "#2c3e50"])
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), dpi=120)
     panels = [("accuracy", "mean policy accuracy, %", 100.0), ("handovers_per_100", "handovers per 100 actions", 1.0),
-              ("hucb_tnr", "inaccurate states flagged (TNR), %", 100.0)]
+              ("trigger_tnr", "inaccurate states flagged (TNR), %", 100.0)]
     for ax, (key, label, scale) in zip(axes, panels):
         for name, run in runs.items():
             color = colors.get(name) or next(spare)

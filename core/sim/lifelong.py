@@ -179,7 +179,7 @@ def run_lifelong(layout: Layout, settings: Settings, learn: LearnConfig, loop: L
     for n in names:
         joined = _join(per_env[n], loop.sessions + 1)
         runs[n] = {"kind": "baseline" if n in BASELINES else "method",
-                   "per_session": [_summary(s, d) for s, d in enumerate(joined)]}
+                   "per_session": [_summary(s, d, ev.autonomy_starts) for s, d in enumerate(joined)]}
     return {
         "schema": LIFELONG_SCHEMA,
         "app_version": __version__,
@@ -299,8 +299,8 @@ def _run_one(c: _Chunk, name: str, session_done: Callable[[], None]) -> list[dic
                                                 _key(seed, _SUPERVISOR, rid, k, c.lo)))
         row = {
             "accuracy": accurate.sum(axis=1) / evaluable.sum(axis=1),
-            "human": deployed["human"], "robot": deployed["robot"],
-            "paper_human": paper_rule["human"], "paper_robot": paper_rule["robot"],
+            "human": deployed["human"], "robot": deployed["robot"], "goals": deployed["goals"],
+            "paper_human": paper_rule["human"], "paper_robot": paper_rule["robot"], "paper_goals": paper_rule["goals"],
             "human_cum": run.human.copy(), "labels_cum": run.labels_used.copy(), "steps_cum": run.steps.copy(),
         }
         for key, val in confusion(accurate, flagged, evaluable).items():
@@ -308,7 +308,11 @@ def _run_one(c: _Chunk, name: str, session_done: Callable[[], None]) -> list[dic
         for key, val in confusion(accurate, frac_flagged, evaluable).items():
             row[f"paper_{key}"] = val
         for m in METRICS:
-            row[f"flagged_{m}"] = below_threshold(scores[m], evaluable, c.thresholds[m]).sum(axis=1) / evaluable.sum(axis=1)
+            at_threshold = below_threshold(scores[m], evaluable, c.thresholds[m])
+            row[f"flagged_{m}"] = at_threshold.sum(axis=1) / evaluable.sum(axis=1)
+            if m == "hucb":
+                for key, val in confusion(accurate, at_threshold, evaluable).items():
+                    row[f"hucb_{key}"] = val
         run.rows.append(row)
         session_done()
         if k == loop.sessions:
@@ -331,9 +335,10 @@ def _run_one(c: _Chunk, name: str, session_done: Callable[[], None]) -> list[dic
     return run.rows
 
 
-def _summary(session: int, d: dict[str, np.ndarray]) -> dict:
+def _summary(session: int, d: dict[str, np.ndarray], rollouts: int) -> dict:
     """One row of per_session: means over environments (pooled where a share of states is asked)."""
     r = rates({k: d[k] for k in ("tp", "fn", "tn", "fp")})
+    hr = rates({k: d[f"hucb_{k}"] for k in ("tp", "fn", "tn", "fp")})
     pr = rates({k: d[f"paper_{k}"] for k in ("tp", "fn", "tn", "fp")})
 
     def per100(human, robot):
@@ -348,17 +353,23 @@ def _summary(session: int, d: dict[str, np.ndarray]) -> dict:
         "session": session,
         "accuracy": float(d["accuracy"].mean()),
         "handovers_per_100": per100(d["human"], d["robot"]),
-        "hucb_tnr": _nanmean(r["tnr"]),
-        "hucb_tpr": _nanmean(r["tpr"]),
+        "hucb_tnr": _nanmean(hr["tnr"]),
+        "hucb_tpr": _nanmean(hr["tpr"]),
+        "trigger_tnr": _nanmean(r["tnr"]),
+        "trigger_tpr": _nanmean(r["tpr"]),
         "flagged_accurate_share": flagged_accurate(d["fn"], d["tn"]),
+        "handovers_per_rollout": float(d["human"].mean() / rollouts) if rollouts else None,
+        "goal_rate": float(d["goals"].mean() / rollouts) if rollouts else None,
         "human_actions": float(d["human_cum"].mean()),
         "env_steps": float(d["steps_cum"].mean()),
         "labels_used": float(d["labels_cum"].mean()),
         "flagged_share": {m: float(d[f"flagged_{m}"].mean()) for m in METRICS},
         "paper_rule": {
             "handovers_per_100": per100(d["paper_human"], d["paper_robot"]),
-            "hucb_tnr": _nanmean(pr["tnr"]),
-            "hucb_tpr": _nanmean(pr["tpr"]),
+            "handovers_per_rollout": float(d["paper_human"].mean() / rollouts) if rollouts else None,
+            "goal_rate": float(d["paper_goals"].mean() / rollouts) if rollouts else None,
+            "trigger_tnr": _nanmean(pr["tnr"]),
+            "trigger_tpr": _nanmean(pr["tpr"]),
             "flagged_accurate_share": flagged_accurate(d["paper_fn"], d["paper_tn"]),
         },
     }

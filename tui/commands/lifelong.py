@@ -126,28 +126,30 @@ def print_results(results: dict) -> None:
         per.add_row(str(k), *(_f(r["accuracy"]) for r in rows), "|",
                     *(_f(r["handovers_per_100"], 1.0, 2) for r in rows))
     console.print(per)
-    last = Table(title=f"After session {results['sessions']}, deployed threshold (%, except h/100, human, steps)",
-                 box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
-    for col in ("run", "acc", "h/100", "TNR", "TPR", "fl.acc", "flagged", "human", "steps"):
+    last = Table(title=f"After session {results['sessions']}, deployed threshold (%, except h/100, h/roll, human, "
+                 "steps)", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
+    for col in ("run", "acc", "h/100", "h/roll", "TNR", "TPR", "fl.acc", "flag", "human", "steps"):
         last.add_column(col, justify="left" if col == "run" else "right", no_wrap=True)
     for n in names:
         r = runs[n]["per_session"][-1]
-        last.add_row(label[n], _f(r["accuracy"]), _f(r["handovers_per_100"], 1.0, 2), _f(r["hucb_tnr"]),
-                     _f(r["hucb_tpr"]), _f(r["flagged_accurate_share"]), _f(r["flagged_share"][ll["metric"]]),
-                     f"{r['human_actions']:.0f}", f"{r['env_steps']:,.0f}")
+        last.add_row(label[n], _f(r["accuracy"]), _f(r["handovers_per_100"], 1.0, 2),
+                     _f(r["handovers_per_rollout"], 1.0, 2), _f(r["trigger_tnr"]), _f(r["trigger_tpr"]),
+                     _f(r["flagged_accurate_share"]), _f(r["flagged_share"][ll["metric"]]),
+                     f"{r['human_actions']:.0f}", f"{r['env_steps'] / 1000:.1f}k")
     console.print(last)
     paper = Table(title=f"After session {results['sessions']}, the paper's {cfg['handover']['fraction']:.0%} rule "
                   "re-drawn each session (%, except h/100)", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
-    for col in ("run", "h/100", "TNR", "TPR", "fl.acc"):
+    for col in ("run", "h/100", "h/roll", "TNR", "TPR", "fl.acc", "goal"):
         paper.add_column(col, justify="left" if col == "run" else "right", no_wrap=True)
     for n in names:
         p = runs[n]["per_session"][-1]["paper_rule"]
-        paper.add_row(label[n], _f(p["handovers_per_100"], 1.0, 2), _f(p["hucb_tnr"]), _f(p["hucb_tpr"]),
-                      _f(p["flagged_accurate_share"]))
+        paper.add_row(label[n], _f(p["handovers_per_100"], 1.0, 2), _f(p["handovers_per_rollout"], 1.0, 2),
+                      _f(p["trigger_tnr"]), _f(p["trigger_tpr"]), _f(p["flagged_accurate_share"]), _f(p["goal_rate"]))
     console.print(paper)
-    console.print("more = more_training, random = random_supervisor (baselines); fl.acc: share of the flagged "
-                  "states whose action is in fact accurate; human, steps: human actions and environment steps "
-                  "per environment, spent up to this session's policy")
+    console.print("more = more_training, random = random_supervisor (baselines); h/roll: handovers per rollout; "
+                  "TNR, TPR: of the trigger; fl.acc: share of the flagged states whose action is in fact accurate; "
+                  "goal: rollouts that reach the goal; flag: states flagged; human, steps: human actions and "
+                  "environment steps per environment, spent up to this session's policy")
     comp = results["comparison"]
     for n, c in comp["runs"].items():
         a, h = c["accuracy"], c["handovers_per_100"]
