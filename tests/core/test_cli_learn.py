@@ -46,7 +46,7 @@ def test_learn_on_a_pilot_log(pilot_dir, tmp_path, capsys):
     assert main(["learn", str(log), "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert f"learned from {n} human actions in 1 session log" in text
-    assert "greedy action changed in" in text and "accuracy" in text and "HUCB flags" in text
+    assert "greedy action changed in" in text and "accuracy" in text and "Historical UCB flags, the sessions' 15% rule" in text
     new = load_policy(out)
     logged = json.loads(log.read_text())["policy"]["sha256"]
     assert new.learning["history"][0]["parent"] == logged and new.sha256 != logged

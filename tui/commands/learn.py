@@ -66,15 +66,18 @@ def _log_files(paths: list[str]) -> list:
 
 
 def _print_report(old, new, report, records, logs, out) -> None:
+    """What changed, with the trigger the sessions ran (the logged study config's metric and rule)."""
     import numpy as np
 
     from core.sim.lifelong import fixed_thresholds
+    from core.sim.metrics import LABELS
     from core.sim.trigger import below_threshold
+    from core.study.config import study_config_from_dict
 
     alarms = sum(r.source == "alarm" for r in records)
     ev = old.evaluable
     n_ev = int(ev.sum())
-    fraction = old.settings.handover.fraction
+    cfg = study_config_from_dict(logs[0].config, f"{logs[0].path} (logged config)")
     print(f"learned from {report.labels} human actions in {len(logs)} session log{'s' if len(logs) != 1 else ''} "
           f"({alarms} answers to alarms, {report.labels - alarms} while holding control) at "
           f"{report.labelled_states} states; method {report.method}, {report.steps:,} steps of continued Q-learning")
@@ -82,13 +85,17 @@ def _print_report(old, new, report, records, logs, out) -> None:
           f"({report.changed_at_labels} of the {report.labelled_states} labelled ones); labels the greedy action "
           f"agrees with: {report.agree_before} -> {report.agree_after} of {report.labels}")
     print(f"accuracy {100 * old.accuracy:.1f}% -> {100 * new.accuracy:.1f}% of {n_ev} evaluable states")
-    for metric in ("hucb",):
-        before = old.unconfident(metric, fraction)
-        after = new.unconfident(metric, fraction)
+    metric = cfg.metric
+    rule = (f"threshold {cfg.handover_threshold:g}" if cfg.handover_threshold is not None
+            else f"{cfg.handover_fraction:.0%} rule")
+    before = old.unconfident(metric, cfg.handover_fraction, cfg.handover_threshold)
+    after = new.unconfident(metric, cfg.handover_fraction, cfg.handover_threshold)
+    line = (f"{LABELS[metric]} flags, the sessions' {rule}: {int(before.sum())} -> {int(after.sum())} states "
+            f"({int((before & ~old.accurate).sum())} -> {int((after & ~new.accurate).sum())} of them inaccurate)")
+    if cfg.handover_threshold is None:
         s_old = np.nan_to_num(old.scores[metric], nan=np.inf)[None]
-        thr = fixed_thresholds({metric: s_old}, ev[None], fraction)[metric]
+        thr = fixed_thresholds({metric: s_old}, ev[None], cfg.handover_fraction)[metric]
         kept = below_threshold(np.nan_to_num(new.scores[metric], nan=np.inf)[None], ev[None], thr)[0]
-        print(f"HUCB flags, {fraction:.0%} rule: {int(before.sum())} -> {int(after.sum())} states "
-              f"({int((before & ~old.accurate).sum())} -> {int((after & ~new.accurate).sum())} of them inaccurate); "
-              f"at the old policy's threshold: {int(before.sum())} -> {int(kept.sum())} states")
+        line += f"; at the old policy's threshold: {int(kept.sum())} states"
+    print(line)
     print(f"wrote {out} (policy {new.sha256[:12]}, from {old.sha256[:12]})")
