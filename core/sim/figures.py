@@ -67,37 +67,47 @@ def plot_fig5(results: dict, path: str | Path) -> Path:
 
 
 def plot_lifelong(results: dict, path: str | Path) -> Path:
-    """Accuracy, handovers per 100 actions and the trigger's TNR over sessions, one line per method and baseline."""
+    """Accuracy, handovers per 100 actions (deployed threshold; the paper's rule) and the trigger's TNR over
+    sessions, one line per method and baseline."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     runs = results["runs"]
     colors = {"margin": "#c0392b", "boltzmann": "#2e86c1", "more_training": "#555555", "random_supervisor": "#b7950b"}
     spare = iter(["#7d3c98", "#16a085", "#d35400", "#2c3e50"])
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), dpi=120)
-    panels = [("accuracy", "mean policy accuracy, %", 100.0), ("handovers_per_100", "handovers per 100 actions", 1.0),
-              ("trigger_tnr", "inaccurate states flagged (TNR), %", 100.0)]
-    for ax, (key, label, scale) in zip(axes, panels):
+    fig, grid = plt.subplots(2, 2, figsize=(11, 7), dpi=120)
+    axes = grid.ravel()
+    panels = [
+        ("accuracy", None, "mean policy accuracy, %", 100.0),
+        ("handovers_per_100", None, "handovers per 100 actions, deployed threshold (fixed at session 0)", 1.0),
+        ("handovers_per_100", "paper_rule", "handovers per 100 actions, the paper's 15% rule re-drawn", 1.0),
+        ("trigger_tnr", None, "inaccurate states flagged (TNR), %; dotted: the paper's rule", 100.0),
+    ]
+    for ax, (key, view, label, scale) in zip(axes, panels):
         for name, run in runs.items():
             color = colors.get(name) or next(spare)
             style = "-" if run["kind"] == "method" else "--"
-            xs = [r["session"] for r in run["per_session"]]
-            ys = [None if r[key] is None else scale * r[key] for r in run["per_session"]]
+            rows = run["per_session"]
+            xs = [r["session"] for r in rows]
+            source = [r[view] if view else r for r in rows]
+            ys = [None if r[key] is None else scale * r[key] for r in source]
             ax.plot(xs, ys, style, color=color, marker="o", ms=3, lw=1.6, label=name.replace("_", " "))
-            if key != "accuracy":
-                paper = [None if r["paper_rule"][key] is None else scale * r["paper_rule"][key] for r in run["per_session"]]
-                ax.plot(xs, paper, ":", color=color, lw=1.0, alpha=0.7)
+            if key == "trigger_tnr":
+                paper = [None if r["paper_rule"][key] is None else scale * r["paper_rule"][key] for r in rows]
+                ax.plot(xs, paper, ":", color=color, lw=1.0, alpha=0.8)
         ax.set_xlabel("session")
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[1].plot([], [], ":", color="black", lw=1.0, label="paper's 15% rule")
-    axes[1].legend(fontsize=7, frameon=False)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[0].legend(fontsize=8, frameon=False)
     cfg = results["config"]
-    fig.suptitle(f"{results['layout']}: {results['envs']} envs, {results['sessions']} sessions, seed {cfg['seed']}, "
-                 f"trigger {cfg['lifelong']['metric']} at its session-0 threshold (solid: learning methods, "
-                 f"dashed: baselines at equal steps)", fontsize=9)
+    fig.suptitle(f"{results['layout']}: {results['envs']} environments, {results['sessions']} sessions, seed "
+                 f"{cfg['seed']}, trigger {cfg['lifelong']['metric']}, supervisor error "
+                 f"{cfg['lifelong']['supervisor_error']:g} (solid: learning methods; dashed: baselines at equal "
+                 f"environment steps)", fontsize=9)
     fig.tight_layout()
     path = Path(path)
     buf = io.BytesIO()
