@@ -51,23 +51,35 @@ def labels_of(data: dict, source: str | Path) -> SessionLabels:
     world = World(layout_from_dict(dict(layout), f"{source} (logged layout)"))
     records: list[HandoverRecord] = []
     for k, rnd in enumerate(data.get("rounds") or []):
-        for j, ev in enumerate(rnd.get("events") or []):
-            if ev.get("type") != "human_action":
-                continue
-            where = f"rounds[{k}].events[{j}]"
-            state, letter, after = ev.get("state_from"), ev.get("action"), ev.get("state_to")
-            if not _state_ok(state, world):
-                raise InputError(source, f"{where}: state_from {shown(state)} is not a free cell's state of the logged layout")
-            if letter not in ACTIONS:
-                raise InputError(source, f"{where}: action {shown(letter)} is not one of {', '.join(ACTIONS)}")
-            if after is not None and not _state_ok(after, world):
-                raise InputError(source, f"{where}: state_to {shown(after)} is not a free cell's state of the logged layout")
-            records.append(HandoverRecord(state=int(state), action=ACTIONS.index(letter),
-                                          state_to=None if after is None else int(after),
-                                          source="alarm" if "latency_s" in ev else "control"))
+        records += records_from_events(rnd.get("events") or [], world, source, f"rounds[{k}].")
     return SessionLabels(path=str(source), records=records, sha256=str(data["policy"]["sha256"]),
                          layout={k: layout.get(k) for k in ("name", "map", "start_heading")},
                          config=dict(data.get("config") or {}))
+
+
+def records_from_events(events: list[dict], world: World, source: str | Path = "events",
+                        where: str = "") -> list[HandoverRecord]:
+    """The handover records among a round's events (the round engine's, or a log's), in order.
+
+    Every `human_action` event is one; InputError naming the event when its
+    states or action do not fit the world.
+    """
+    records: list[HandoverRecord] = []
+    for j, ev in enumerate(events):
+        if ev.get("type") != "human_action":
+            continue
+        at = f"{where}events[{j}]"
+        state, letter, after = ev.get("state_from"), ev.get("action"), ev.get("state_to")
+        if not _state_ok(state, world):
+            raise InputError(source, f"{at}: state_from {shown(state)} is not a free cell's state of the logged layout")
+        if letter not in ACTIONS:
+            raise InputError(source, f"{at}: action {shown(letter)} is not one of {', '.join(ACTIONS)}")
+        if after is not None and not _state_ok(after, world):
+            raise InputError(source, f"{at}: state_to {shown(after)} is not a free cell's state of the logged layout")
+        records.append(HandoverRecord(state=int(state), action=ACTIONS.index(letter),
+                                      state_to=None if after is None else int(after),
+                                      source="alarm" if "latency_s" in ev else "control"))
+    return records
 
 
 def _state_ok(x: Any, world: World) -> bool:

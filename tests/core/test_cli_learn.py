@@ -184,3 +184,26 @@ def test_bad_lifelong_options(args, needle, capsys):
     assert main(["lifelong", "--envs", "1", "--episodes", "10", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_records_from_a_round_engines_events():
+    """The demo and the study can learn from a round in memory the same way as from its log."""
+    from core.sim.learn import update_policy
+    from core.sim.world import World
+    from core.study.controllers import make_controller
+    from core.study.labels import records_from_events
+    from core.study.round import RoundConfig, RoundEngine
+
+    policy = train_policy(default_layout(), 3, settings("train.episodes=300"))
+    world = World(policy.layout)
+    engine = RoundEngine(world, policy.env, policy.actions, make_controller("human", policy=policy),
+                         RoundConfig(duration_s=10.0), np.random.default_rng(0), optimal=policy.optimal)
+    engine.start()
+    engine.human_toggle(1.0)
+    for k, key in enumerate((0, 2, 2, 1)):
+        engine.human_action(key, 1.5 + k * 0.5)
+    records = records_from_events(engine.events, world)
+    assert [r.action for r in records] == [0, 2, 2, 1] and {r.source for r in records} == {"control"}
+    assert records[0].state_to == records[1].state
+    new, report = update_policy(policy, records)
+    assert report.labels == 4 and new.label_counts.sum() == 4
