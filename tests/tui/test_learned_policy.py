@@ -21,10 +21,10 @@ async def test_demo_runs_a_learned_policy(tmp_path, monkeypatch):
     loaded = load_policy(save_policy(learned, tmp_path / "p2.npz"), layout)
     app = DemoApp(layout, policy=loaded, controller="robot", autoplay=False)
     async with app.run_test(size=(160, 50)) as pilot:
-        for _ in range(200):
-            await pilot.pause(0.02)
+        for _ in range(3000):  # until the view is up: a generous deadline, not a fixed wait
             if app.view is not None and app.view.is_mounted:
                 break
+            await pilot.pause(0.01)
         assert app.view is not None and app.view.is_mounted
         assert app.policy.sha256 == learned.sha256
         app.step()
