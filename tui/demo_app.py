@@ -228,7 +228,8 @@ class DemoApp(App):
 
     @on(SupervisionView.SizeChecked)
     def _size_checked(self) -> None:
-        self.refresh_bindings()
+        if self.screen_stack:  # the message can arrive while the app is closing
+            self.refresh_bindings()
 
     def _update_note(self) -> None:
         if self.view is None:
