@@ -27,6 +27,7 @@ from core.sim.metrics import METRICS
 from core.study.round import RoundConfig, RoundEngine
 from core.sim.trigger import DEFAULT_FRACTION
 
+from .themes import ThemedApp
 from .widgets.supervision import SupervisionView
 
 FRACTION_STEP = 0.05
@@ -34,7 +35,7 @@ FRACTION_MIN, FRACTION_MAX = 0.05, 0.95
 BELL_SPACING_S = 0.25
 
 
-class DemoApp(App):
+class DemoApp(ThemedApp, App):
     """The robot, its confidence maps and the card board, live."""
 
     CSS_PATH = ["widgets/widgets.tcss", "app.tcss"]
@@ -64,8 +65,10 @@ class DemoApp(App):
         mono: bool = False,
         card_pairs: int = 8,
         alarm_beeps: int = 3,
+        theme: str | None = None,
     ) -> None:
         super().__init__()
+        self.setup_themes(theme)
         self.maze = layout
         self.seed = int(seed)
         self.controller_name = controller

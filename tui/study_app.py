@@ -38,6 +38,7 @@ from .screens.round import RoundResult, RoundScreen
 from .screens.start import StartScreen
 from .screens.sus import SusScreen
 from .screens.tlx import TlxScreen
+from .themes import ThemedApp
 from .widgets.supervision import WIDGETS_TCSS
 
 BELL_SPACING_S = 0.25
@@ -67,7 +68,7 @@ def step_text(step: tuple) -> str:
     return "the end screen"
 
 
-class StudyApp(App[int]):
+class StudyApp(ThemedApp, App[int]):
     """One participant's session, from the start screen to the end screen."""
 
     CSS_PATH = [WIDGETS_TCSS, "study.tcss"]
@@ -114,8 +115,10 @@ class StudyApp(App[int]):
         log_options: dict | None = None,
         show_heatmap: bool = True,
         mono: bool = False,
+        theme: str | None = None,
     ) -> None:
         super().__init__()
+        self.setup_themes(theme)
         self.config = config
         self.layout_ = layout
         self.participant = participant

@@ -157,7 +157,7 @@ async def test_trains_with_progress_then_loads_from_cache(layout, tmp_path):
 
 async def test_too_small_terminal(policy, layout):
     app = DemoApp(layout, policy=policy, controller="teleop", autoplay=False)
-    async with app.run_test(size=(90, 30)) as pilot:
+    async with app.run_test(size=(60, 20)) as pilot:
         view = await ready(app, pilot)
         assert view.too_small
         assert "terminal too small: need at least" in str(view.query_one("#too-small").render())

@@ -14,6 +14,7 @@ from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
 from core.study.round import RoundConfig, RoundEngine
 from tui.widgets import GridView, SupervisionView
+from tui.themes import ThemedApp
 from tui.widgets.supervision import WIDGETS_TCSS
 
 from study_helpers import FakeClock, to_practice, wait_for
@@ -26,7 +27,7 @@ def policy():
     return train_policy(load_layout(default_layout_path()), 3, TINY)
 
 
-class Host(App):
+class Host(ThemedApp, App):
     CSS_PATH = [str(WIDGETS_TCSS)]
 
     def __init__(self, policy, controller):
@@ -176,7 +177,7 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(tmp_path, monke
         clock.t += 2.0
         screen.tick()
         assert screen.engine.t == 2.0
-        await pilot.resize_terminal(100, 30)
+        await pilot.resize_terminal(60, 20)
         await pilot.pause()
         assert screen.view.too_small
         actions = screen.engine.stats.robot_actions

@@ -17,6 +17,7 @@ from core.resources import default_layout_path
 from core.study.round import RoundConfig, RoundEngine
 from tui.widgets import CardBoard, GridView, HeatmapView, SupervisionView
 from tui.widgets.heatmap import FLAGGED
+from tui.themes import ThemedApp
 from tui.widgets.supervision import WIDGETS_TCSS
 
 
@@ -26,7 +27,7 @@ def policy():
     return train_policy(load_layout(default_layout_path()), 3, Settings(train=TrainConfig(episodes=60)))
 
 
-class Host(App):
+class Host(ThemedApp, App):
     CSS_PATH = [str(WIDGETS_TCSS)]
 
     def __init__(self, policy, controller="human", mono=False):
@@ -105,7 +106,8 @@ async def test_grid_shows_robot_control_and_alarm(policy):
         grid = app.query_one(GridView)
         r, c, h = app.engine.pose
         region = grid.cell_region(r, c)
-        assert "↑↗→↘↓↙←↖"[h] in grid.render_line(region.y).text[region.x : region.x + region.width]
+        cell_text = "".join(grid.render_line(y).text[region.x : region.right] for y in range(region.y, region.bottom))
+        assert "↑↗→↘↓↙←↖"[h] in cell_text
         view.step()
         await pilot.pause()
         assert app.engine.alarm_active
@@ -143,13 +145,13 @@ async def test_fits_the_supported_sizes(policy, size):
 
 async def test_too_small_says_so(policy):
     app = Host(policy)
-    async with app.run_test(size=(80, 24)) as pilot:
+    async with app.run_test(size=(60, 20)) as pilot:
         await pilot.pause()
         view = app.query_one(SupervisionView)
         assert view.too_small
         text = str(view.query_one("#too-small").render())
         assert text.startswith("terminal too small: need at least ")
-        assert text.endswith("have 80x24")
+        assert text.endswith("have 60x20")
         assert not view.query_one("#panels").display
 
 
@@ -164,7 +166,7 @@ def _maze_policy(tmp_path, name, rows):
     [
         ("corridor", ["S" + "." * 19, "." * 20], 1),  # wide: one heatmap a row, stacked
         ("column", ["S."] + [".."] * 19, 8),  # tall and narrow: all eight side by side
-        ("tiny", ["S.", ".."], 8),
+        ("tiny", ["S.", ".."], 2),  # a tiny maze gets large cells, two maps a row
     ],
 )
 async def test_odd_shaped_mazes_fit_120x40_with_the_heatmaps_rearranged(tmp_path, name, rows, per_row):
@@ -180,14 +182,14 @@ async def test_odd_shaped_mazes_fit_120x40_with_the_heatmaps_rearranged(tmp_path
         assert app.query_one(GridView).size.width >= len("control:  HUMAN ")
 
 
-async def test_too_small_offers_the_nearest_size_first(policy):
+async def test_too_small_names_a_size_that_fits(policy):
     app = Host(policy)
-    async with app.run_test(size=(100, 30)) as pilot:
+    async with app.run_test(size=(60, 20)) as pilot:
         await pilot.pause()
         view = app.query_one(SupervisionView)
-        sizes = view.min_terminal_sizes()
-        assert len(sizes) >= 2 and all(not (a[0] <= b[0] and a[1] <= b[1]) for a in sizes for b in sizes if a != b)
+        w, h = view.min_terminal_size()
         text = str(view.query_one("#too-small").render())
-        nearest = min(sizes, key=lambda wh: max(wh[0], 100) * max(wh[1], 30))
-        assert text.startswith(f"terminal too small: need at least {nearest[0]}x{nearest[1]} (or ")
-        assert text.endswith("have 100x30")
+        assert text == f"terminal too small: need at least {w}x{h}, have 60x20"
+        await pilot.resize_terminal(w, h)
+        await pilot.pause()
+        assert not view.too_small

@@ -18,8 +18,25 @@ from textual.message import Message
 from textual.widget import Widget
 from textual.widgets import Static
 
+from .sizing import CARD_GUTTER, CARD_SIZES, cards_size
+
 FACE_DOWN = "?"
 CLEARED_MARK = "·"
+BACK_PATTERN = "░"
+"""Texture of a face-down card's back, around the "?" (cards larger than the smallest)."""
+
+
+def card_text(symbol: str, face_up: bool, cleared: bool, inner: tuple[int, int]) -> str:
+    """What a card shows inside its border, `inner` = (columns, rows)."""
+    if face_up or cleared:
+        return symbol
+    w, h = inner
+    if w <= 3 and h <= 1:
+        return FACE_DOWN
+    rows = [BACK_PATTERN * w for _ in range(h)]
+    mid = h // 2
+    rows[mid] = rows[mid][: (w - 1) // 2] + FACE_DOWN + rows[mid][(w - 1) // 2 + 1 :]
+    return "\n".join(rows)
 
 
 class Card(Static):
@@ -35,7 +52,9 @@ class Card(Static):
     def __init__(self, index: int) -> None:
         super().__init__(FACE_DOWN, id=f"card-{index}", classes="card", markup=False)
         self.index = index
-        self._shown: tuple[str, bool, bool, bool] | None = None
+        self._shown: tuple | None = None
+        self.inner: tuple[int, int] = (CARD_SIZES[0][0] - 2, CARD_SIZES[0][1] - 2)
+        """(columns, rows) inside the border."""
 
     def on_click(self, event: events.Click) -> None:
         event.stop()
@@ -43,11 +62,12 @@ class Card(Static):
 
     def show(self, symbol: str, face_up: bool, cleared: bool, cursor: bool) -> None:
         """Update text and classes, only when something changed."""
-        key = (symbol, face_up, cleared, cursor)
+        key = (symbol, face_up, cleared, cursor, self.inner)
         if key == self._shown:
             return
         self._shown = key
-        self.update(symbol if face_up or cleared else FACE_DOWN)
+        self.update(card_text(symbol, face_up, cleared, self.inner))
+        self.set_class(not (face_up or cleared), "-down")
         self.set_class(face_up, "-up")
         self.set_class(cleared, "-cleared")
         self.set_class(cursor, "-cursor")
@@ -83,6 +103,8 @@ class CardBoard(Widget):
         super().__init__(name=name, id=id, classes=classes)
         self.game = game
         self.clock = clock
+        self.card_size = CARD_SIZES[0]
+        """(width, height) of one card, border included (set by the screen with `configure`)."""
 
     def compose(self) -> ComposeResult:
         for i in range(self.game.rows * self.game.cols):
@@ -91,15 +113,32 @@ class CardBoard(Widget):
     def on_mount(self) -> None:
         self.styles.grid_size_columns = self.game.cols
         self.styles.grid_size_rows = self.game.rows
+        self.styles.grid_gutter_vertical = CARD_GUTTER
+        self._apply_size()
+        self.sync()
+
+    def configure(self, card: tuple[int, int]) -> None:
+        """Cards `card` = (width, height) large, border included."""
+        card = tuple(card)
+        if card == self.card_size:
+            return
+        self.card_size = card
+        if self.is_mounted:
+            self._apply_size()
+            self.sync()
+
+    def _apply_size(self) -> None:
         w, h = self.size_needed
         self.styles.width = w
         self.styles.height = h
-        self.sync()
+        for card in self.query(Card):
+            card.styles.width, card.styles.height = self.card_size
+            card.inner = (max(1, self.card_size[0] - 2), max(1, self.card_size[1] - 2))
 
     @property
     def size_needed(self) -> tuple[int, int]:
-        """(width, height) in cells of the board with its cards (see widgets.tcss)."""
-        return self.game.cols * 6 - 1, self.game.rows * 3
+        """(width, height) in cells of the board with its cards."""
+        return cards_size(self.game.rows, self.game.cols, self.card_size)
 
     def sync(self) -> None:
         """Show the game's current state on the cards."""

@@ -1,15 +1,6 @@
-"""Glyphs and 256-colour palette shared by the widgets.
-
-Colours are xterm-256 palette indices, so that a 256-colour terminal over SSH
-shows exactly these colours (no truecolor down-sampling).
-"""
+"""Glyphs shared by the widgets. Colours are not here: they are theme variables in the .tcss files."""
 
 from __future__ import annotations
-
-from functools import lru_cache
-
-from rich.color import Color
-from rich.style import Style
 
 ARROWS = ("↑", "↗", "→", "↘", "↓", "↙", "←", "↖")
 """Heading arrow for N, NE, E, SE, S, SW, W, NW."""
@@ -17,37 +8,25 @@ ACTION_LETTERS = ("L", "R", "F")
 BALL = "●"
 TRAP = "✖"
 ROBOT_MARK = "◆"
-
-# Confidence ramp, lowest (but not flagged) to highest: orange -> green.
-RAMP_BG = (130, 172, 178, 142, 70, 28)
-FLAGGED_BG = 160
-"""Red: the lowest `fraction` of states, where the robot asks for help."""
-# Glyph shades for the no-colour fallback, one per ramp level.
-RAMP_GLYPHS = ("░", "░", "▒", "▒", "▓", "█")
+RAMP_GLYPHS = ("░", "░", "▒", "▒", "▓", "▓", "█", "█")
+"""Glyph shade of each of the eight ramp levels, for the no-colour mode (and the legend there)."""
+LEVEL_BARS = ("▁", "▂", "▃", "▄", "▅", "▆", "▇", "█")
+"""Bar of each ramp level: the rest of a map cell larger than its label is filled with it, so the
+level also reads by height, without colour."""
 FLAGGED_GLYPH = "!"
+"""Marks a flagged state in every mode, beside its colour."""
 
 
-@lru_cache(maxsize=None)
-def c256(n: int) -> Color:
-    """A palette colour."""
-    return Color.from_ansi(n)
+def follow(origin: int, span: int, total: int, at: int) -> int:
+    """First row (or column) of a window of `span` over `total` that keeps `at` in view.
 
-
-@lru_cache(maxsize=None)
-def bg_style(bg: int, fg: int = 16, bold: bool = False, underline: bool = False) -> Style:
-    """Cached: styles are built once, not per cell per frame."""
-    return Style(color=c256(fg), bgcolor=c256(bg), bold=bold, underline=underline)
-
-
-@lru_cache(maxsize=None)
-def style(**kwargs) -> Style:
-    """A cached Style from keyword arguments (colours as palette numbers)."""
-    for key in ("color", "bgcolor"):
-        if key in kwargs and isinstance(kwargs[key], int):
-            kwargs[key] = c256(kwargs[key])
-    return Style(**kwargs)
-
-
-def text_on(bg: int) -> int:
-    """Black or white letters, whichever reads better on a ramp colour."""
-    return 231 if bg in (FLAGGED_BG, 130, 28, 22, 88, 124, 52, 25, 18) else 16
+    The window moves only when `at` comes within a quarter of the span of its
+    edge, and then recentres on it, so a scrolling map redraws whole only now
+    and then.
+    """
+    if span >= total:
+        return 0
+    margin = span // 4
+    if origin + margin <= at <= origin + span - 1 - margin:
+        return origin
+    return max(0, min(total - span, at - span // 2))

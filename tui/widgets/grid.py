@@ -1,7 +1,10 @@
 """The maze: obstacles, the ball, the trap, the robot with its heading arrow.
 
 Two header lines say who is in control and carry the alarm banner. Drawn with
-the line API; a robot move repaints only the two cells involved.
+the line API; a robot move repaints only the cells involved. The screen sets
+the cell scale (`configure`: columns and rows per maze cell) and, on a maze
+too big for the terminal, a window that follows the robot. Colours come from
+the component classes below, styled in widgets.tcss with theme variables.
 """
 
 from __future__ import annotations
@@ -16,13 +19,11 @@ from textual.reactive import reactive
 from textual.strip import Strip
 from textual.widget import Widget
 
-from .glyphs import ARROWS, BALL, TRAP, c256, style
+from .glyphs import ARROWS, BALL, TRAP, follow
+from .sizing import GRID_HEADER_LINES, GRID_HEADER_MIN_WIDTH, grid_size
 
-HEADER_LINES = 2
-"""Control line and alarm banner, above the maze border."""
-
-HEADER_MIN_WIDTH = 18
-"""Columns the header needs ("control:  HUMAN", " ⚠ HELP: act once "), however narrow the maze."""
+HEADER_LINES = GRID_HEADER_LINES
+HEADER_MIN_WIDTH = GRID_HEADER_MIN_WIDTH
 
 ALARM_BANNERS = (
     " ⚠ HELP: robot unsure, act once ",
@@ -30,15 +31,29 @@ ALARM_BANNERS = (
     " ⚠ HELP: act once ",
     " ⚠ HELP ",
 )
-"""The alarm banner, longest first: the widest that fits the panel is shown
-(a narrow maze, or two-column cells at 120x40, must not cut off "act once")."""
+"""The alarm banner, longest first: the widest that fits the panel is shown."""
 
 
 class GridView(Widget):
     """The robot's world, as the supervisor sees it."""
 
+    COMPONENT_CLASSES = {
+        "grid--floor",
+        "grid--wall",
+        "grid--goal",
+        "grid--trap",
+        "grid--border",
+        "grid--robot",
+        "grid--robot-human",
+        "grid--robot-alarm",
+        "grid--label",
+        "grid--robot-tag",
+        "grid--human-tag",
+        "grid--alarm",
+    }
+
     DEFAULT_CSS = """
-    GridView { height: auto; }
+    GridView { height: auto; width: auto; }
     """
 
     pose: reactive[tuple[int, int, int] | None] = reactive(None, repaint=False)
@@ -46,7 +61,7 @@ class GridView(Widget):
     in_control: reactive[str] = reactive("robot", repaint=False)
     """"robot" or "human"."""
     alarm: reactive[bool] = reactive(False, repaint=False)
-    """The robot asks for help: banner shown, robot drawn red."""
+    """The robot asks for help: banner shown, robot drawn in the alarm colour."""
     stuck: reactive[bool] = reactive(False, repaint=False)
     """The robot sits in the trap (penalty time)."""
     mono: reactive[bool] = reactive(False)
@@ -67,42 +82,72 @@ class GridView(Widget):
         self.goal = env.goal
         self.trap = env.trap
         self.set_reactive(GridView.mono, bool(mono))
-        self.set_reactive(GridView.preferred_cell_width, 3 if layout.cols <= 14 else 2)
+        self.scale: tuple[int, int] = (3 if layout.cols <= 14 else 2, 1)
+        """(columns, rows) per maze cell."""
+        self.window: tuple[int, int] = (layout.rows, layout.cols)
+        """(rows, cols) of the maze in view."""
+        self.origin: tuple[int, int] = (0, 0)
+        """(row, col) of the maze cell at the window's top left."""
         self._lines: dict[int, Strip] = {}
 
     # -- geometry ---------------------------------------------------------
-    preferred_cell_width: reactive[int] = reactive(3, layout=True)
-    """Columns a maze cell takes (3 or 2); the screen narrows it on small terminals."""
-
-    def watch_preferred_cell_width(self) -> None:
+    def configure(self, scale: tuple[int, int], window: tuple[int, int] | None = None) -> None:
+        """Draw cells `scale` = (columns, rows) large, `window` = (rows, cols) of the maze in view."""
+        window = window or (self.maze.rows, self.maze.cols)
+        window = (min(window[0], self.maze.rows), min(window[1], self.maze.cols))
+        if (tuple(scale), window) == (self.scale, self.window):
+            return
+        self.scale, self.window = tuple(scale), window
+        self.origin = self._follow(self.origin, self.pose)
         self._lines.clear()
+        self.refresh(layout=True)
 
-    def cell_width(self, width: int | None = None) -> int:
-        """The preferred cell width, narrower if the widget is squeezed."""
-        width = self.size.width if width is None else width
-        for w in range(self.preferred_cell_width, 1, -1):
-            if self.maze.cols * w + 2 <= width:
-                return w
-        return 1
+    @property
+    def scrolls(self) -> bool:
+        return self.window != (self.maze.rows, self.maze.cols)
+
+    def content_size(self) -> tuple[int, int]:
+        return grid_size(*self.window, self.scale)
 
     def get_content_width(self, container: Size, viewport: Size) -> int:
-        return max(self.maze.cols * self.preferred_cell_width + 2, HEADER_MIN_WIDTH)
+        return self.content_size()[0]
 
     def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
-        return HEADER_LINES + self.maze.rows + 2
+        return self.content_size()[1]
+
+    def cell_width(self, width: int | None = None) -> int:
+        return self.scale[0]
 
     def cell_region(self, r: int, c: int) -> Region:
-        w = self.cell_width()
-        return Region(1 + c * w, HEADER_LINES + 1 + r, w, 1)
+        """Region of maze cell (r, c) in the widget (empty when out of the window)."""
+        cw, ch = self.scale
+        r0, c0 = self.origin
+        if not (0 <= r - r0 < self.window[0] and 0 <= c - c0 < self.window[1]):
+            return Region(0, 0, 0, 0)
+        return Region(1 + (c - c0) * cw, HEADER_LINES + 1 + (r - r0) * ch, cw, ch)
+
+    def _follow(self, origin: tuple[int, int], pose: tuple[int, int, int] | None) -> tuple[int, int]:
+        if pose is None:
+            return origin
+        return (follow(origin[0], self.window[0], self.maze.rows, pose[0]),
+                follow(origin[1], self.window[1], self.maze.cols, pose[1]))
 
     # -- reactives -------------------------------------------------------
     def _dirty(self, *regions: Region) -> None:
         for region in regions:
-            self._lines.pop(region.y, None)
-        if self.is_mounted:
-            self.refresh(*regions)
+            for y in range(region.y, region.bottom):
+                self._lines.pop(y, None)
+        shown = [r for r in regions if r.area]
+        if self.is_mounted and shown:
+            self.refresh(*shown)
 
     def watch_pose(self, old: tuple[int, int, int] | None, new: tuple[int, int, int] | None) -> None:
+        origin = self._follow(self.origin, new)
+        if origin != self.origin:
+            self.origin = origin
+            self._lines.clear()
+            self.refresh()
+            return
         self._dirty(*[self.cell_region(p[0], p[1]) for p in (old, new) if p is not None])
 
     def _robot_changed(self) -> None:
@@ -110,7 +155,7 @@ class GridView(Widget):
             self._dirty(self.cell_region(self.pose[0], self.pose[1]))
 
     def _header_changed(self) -> None:
-        self._dirty(*[Region(0, y, self.size.width, 1) for y in range(HEADER_LINES)])
+        self._dirty(Region(0, 0, max(1, self.size.width), HEADER_LINES))
 
     def watch_in_control(self) -> None:
         self._header_changed()
@@ -127,37 +172,53 @@ class GridView(Widget):
         self._lines.clear()
         self.refresh()
 
+    def notify_style_update(self) -> None:
+        # A theme change: every cached line carries old colours.
+        self._lines.clear()
+        super().notify_style_update()
+
     # -- drawing ----------------------------------------------------------
+    def _style(self, name: str) -> Style:
+        return self.get_component_rich_style(name, partial=True)
+
     def robot_style(self) -> Style:
         if self.mono:
-            return style(reverse=True, bold=True)
-        bg = 160 if self.alarm else (130 if self.in_control == "human" else 25)
-        return style(color=231, bgcolor=bg, bold=True)
+            return Style(reverse=True, bold=True)
+        if self.alarm:
+            return self._style("grid--robot-alarm")
+        return self._style("grid--robot-human" if self.in_control == "human" else "grid--robot")
 
-    def cell_segment(self, r: int, c: int, w: int) -> Segment:
+    def cell_segment(self, r: int, c: int, w: int, row: int = 0, rows: int = 1) -> Segment:
+        """Row `row` (of `rows`) of maze cell (r, c), `w` columns wide; the glyph sits on the middle row."""
+        mid = row == rows // 2
         pose = self.pose
         if pose is not None and (pose[0], pose[1]) == (r, c):
-            glyph = TRAP if self.stuck else ARROWS[pose[2]]
+            glyph = (TRAP if self.stuck else ARROWS[pose[2]]) if mid else ""
             return Segment(glyph.center(w), self.robot_style())
         if not self.maze.is_free(r, c):
-            return Segment(("#" if self.mono else "█") * w, style(color=244))
+            return Segment(("#" if self.mono else "█") * w, self._style("grid--wall"))
         if (r, c) == self.goal:
-            return Segment(BALL.center(w), style(color=226, bold=True))
+            return Segment((BALL if mid else "").center(w), self._style("grid--goal"))
         if self.trap is not None and (r, c) == self.trap:
-            return Segment(TRAP.center(w), style(color=196, bold=True))
-        return Segment("·".center(w), style(color=240))
+            return Segment((TRAP if mid else "").center(w), self._style("grid--trap"))
+        return Segment(("·" if mid else "").center(w), self._style("grid--floor"))
 
     def header_segments(self, y: int) -> list[Segment]:
         if y == 0:
-            who = "HUMAN" if self.in_control == "human" else "ROBOT"
-            style = Style(bold=True, reverse=self.in_control == "human")
-            return [Segment("control: ", Style(dim=True)), Segment(f" {who} ", style)]
+            human = self.in_control == "human"
+            tag = Style(bold=True, reverse=True) if (self.mono and human) else self._style(
+                "grid--human-tag" if human else "grid--robot-tag")
+            return [Segment("control: ", self._style("grid--label")),
+                    Segment(f" {'HUMAN' if human else 'ROBOT'} ", tag)]
         if self.alarm:
-            style = Style(bold=True, reverse=True) if self.mono else Style(color=c256(231), bgcolor=c256(160), bold=True)
-            width = self.size.width or len(ALARM_BANNERS[0])
+            style = Style(bold=True, reverse=True) if self.mono else self._style("grid--alarm")
+            width = self.size.width or cell_len(ALARM_BANNERS[0])
             text = next((b for b in ALARM_BANNERS if cell_len(b) <= width), ALARM_BANNERS[-1])
             return [Segment(text, style)]
         return []
+
+    def _edge(self, left: str, fill: str, right: str, more: bool) -> str:
+        return left + ("┄" if more else fill) * (self.window[1] * self.scale[0]) + right
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
@@ -165,20 +226,23 @@ class GridView(Widget):
         if cached is not None and cached.cell_length == width:
             return cached
         base = self.rich_style
-        rows, cols = self.maze.rows, self.maze.cols
-        w = self.cell_width(width)
-        border = Style(color=c256(245))
+        rows, cols = self.window
+        r0, c0 = self.origin
+        cw, ch = self.scale
+        border = self._style("grid--border")
+        maze_rows = rows * ch
         if y < HEADER_LINES:
             segs = self.header_segments(y)
         elif y == HEADER_LINES:
-            segs = [Segment("┌" + "─" * (cols * w) + "┐", border)]
-        elif y == HEADER_LINES + rows + 1:
-            segs = [Segment("└" + "─" * (cols * w) + "┘", border)]
-        elif y < HEADER_LINES + rows + 1:
-            r = y - HEADER_LINES - 1
-            segs = [Segment("│", border)]
-            segs.extend(self.cell_segment(r, c, w) for c in range(cols))
-            segs.append(Segment("│", border))
+            segs = [Segment(self._edge("┌", "─", "┐", r0 > 0), border)]
+        elif y == HEADER_LINES + maze_rows + 1:
+            segs = [Segment(self._edge("└", "─", "┘", r0 + rows < self.maze.rows), border)]
+        elif y <= HEADER_LINES + maze_rows:
+            r, within = divmod(y - HEADER_LINES - 1, ch)
+            r += r0
+            segs = [Segment("┆" if c0 > 0 else "│", border)]
+            segs.extend(self.cell_segment(r, c, cw, within, ch) for c in range(c0, c0 + cols))
+            segs.append(Segment("┆" if c0 + cols < self.maze.cols else "│", border))
         else:
             segs = []
         strip = Strip(Segment.apply_style(segs, base)).adjust_cell_length(width, base)
@@ -187,4 +251,4 @@ class GridView(Widget):
 
     def line_text(self) -> list[str]:
         """The view as plain text (tests)."""
-        return [self.render_line(y).text for y in range(HEADER_LINES + self.maze.rows + 2)]
+        return [self.render_line(y).text for y in range(self.content_size()[1])]

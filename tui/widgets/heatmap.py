@@ -1,14 +1,20 @@
-"""Eight small confidence maps, one per heading, drawn with Textual's line API.
+"""Confidence maps, one per heading, drawn with Textual's line API.
 
-Every evaluable state is one two-character cell: coloured by its confidence
-rank under the chosen metric and lettered with the policy's greedy action
-(L/R/F). The states the handover rule flags (the lowest `fraction`) are red
-and marked ``!``; the robot's own state is marked ``◆``. In no-colour mode the
-colours become glyph shades (░▒▓█), so the map still reads on a monochrome
-terminal.
+Every evaluable state is one cell: coloured by its confidence rank under the
+chosen metric (the eight-level ramp `heatmap--level-0` ... `heatmap--level-7`)
+and lettered with the policy's greedy action (L/R/F). The states the handover
+rule flags (the lowest `fraction`) are `heatmap--flagged` and marked ``!``;
+the robot's own state is marked ``◆``. In no-colour mode the colours become
+glyph shades (░▒▓█), so the map still reads on a monochrome terminal.
 
-When the robot moves only the two cells it left and entered are repainted
-(``refresh(Region)``), which keeps the bytes per robot step small.
+The screen decides how many maps show at once (`configure`): all eight, the
+four of the robot's heading parity (N/E/S/W or the diagonals), or one, the
+robot's heading unless `pinned`; how large a cell is; and, on a maze too big
+for the terminal, a window that follows the robot.
+
+When the robot moves within the maps shown, only the cells it left and
+entered are repainted (``refresh(Region)``), which keeps the bytes per robot
+step small.
 """
 
 from __future__ import annotations
@@ -26,23 +32,11 @@ from core.sim.layout import HEADINGS
 from core.sim.trigger import DEFAULT_FRACTION
 from core.sim.world import N_HEADINGS, pose_of
 
-from .glyphs import (
-    ACTION_LETTERS,
-    ARROWS,
-    BALL,
-    FLAGGED_BG,
-    FLAGGED_GLYPH,
-    RAMP_BG,
-    RAMP_GLYPHS,
-    ROBOT_MARK,
-    TRAP,
-    bg_style,
-    style,
-    text_on,
-)
+from ..themes import N_LEVELS
+from .glyphs import ACTION_LETTERS, ARROWS, BALL, FLAGGED_GLYPH, LEVEL_BARS, RAMP_GLYPHS, ROBOT_MARK, TRAP, follow
+from .sizing import HEAT_GAP, HEAT_LEGEND_LINES, heat_size
 
-CELL_W = 2
-LEGEND_LINES = 3
+LEGEND_LINES = HEAT_LEGEND_LINES
 N_MAPS = N_HEADINGS
 """One map per heading."""
 FLAGGED = -1
@@ -51,7 +45,7 @@ BLOCKED = -2
 """Level of a non-evaluable cell (obstacle, goal, trap)."""
 
 
-def confidence_levels(policy: Any, metric: str, fraction: float, n_levels: int = len(RAMP_BG)) -> tuple[int, ...]:
+def confidence_levels(policy: Any, metric: str, fraction: float, n_levels: int = N_LEVELS) -> tuple[int, ...]:
     """Per-state display level: FLAGGED, BLOCKED, or 0..n_levels-1 by score rank.
 
     Ranks rather than raw scores, because the four metrics live on very
@@ -74,11 +68,32 @@ def confidence_levels(policy: Any, metric: str, fraction: float, n_levels: int =
     return tuple(int(v) for v in levels)
 
 
+def shown_headings(maps: int, heading: int) -> tuple[int, ...]:
+    """The headings on screen: all, the four of `heading`'s parity, or `heading` alone."""
+    if maps >= N_MAPS:
+        return tuple(range(N_MAPS))
+    if maps >= 4:
+        return tuple(range(heading % 2, N_MAPS, 2))
+    return (heading,)
+
+
 class HeatmapView(Widget):
     """Per-heading confidence maps of a policy, with the robot's state marked."""
 
+    COMPONENT_CLASSES = {
+        *(f"heatmap--level-{i}" for i in range(N_LEVELS)),
+        "heatmap--flagged",
+        "heatmap--robot",
+        "heatmap--wall",
+        "heatmap--goal",
+        "heatmap--trap",
+        "heatmap--title",
+        "heatmap--title-robot",
+        "heatmap--legend",
+    }
+
     DEFAULT_CSS = """
-    HeatmapView { height: auto; }
+    HeatmapView { height: auto; width: auto; }
     """
 
     metric: reactive[str] = reactive("hucb")
@@ -89,6 +104,8 @@ class HeatmapView(Widget):
     """The robot's state, marked on the map of its heading (None: not shown)."""
     mono: reactive[bool] = reactive(False)
     """Glyph shades instead of colours (no-colour terminals)."""
+    pinned: reactive[int | None] = reactive(None, repaint=False)
+    """Heading shown when fewer than eight maps fit (None: the robot's heading)."""
 
     def __init__(
         self,
@@ -112,6 +129,17 @@ class HeatmapView(Widget):
         self._actions = tuple(int(a) for a in policy.actions)
         self._levels: tuple[int, ...] = ()
         self._lines: dict[int, Strip] = {}
+        self._bar_styles: dict[str, Style] = {}
+        self.scale: tuple[int, int] = (2, 1)
+        """(columns, rows) per map cell."""
+        self.maps = N_MAPS
+        """Maps shown at once: 8, 4 or 1."""
+        self.per_row = 2
+        """Maps side by side."""
+        self.window: tuple[int, int] = (self._rows, self._cols)
+        """(rows, cols) of the maze in view."""
+        self.origin: tuple[int, int] = (0, 0)
+        self._shown: tuple[int, ...] = tuple(range(N_MAPS))
         self.set_reactive(HeatmapView.metric, metric)
         self.set_reactive(HeatmapView.fraction, float(fraction))
         self.set_reactive(HeatmapView.mono, bool(mono))
@@ -127,9 +155,45 @@ class HeatmapView(Widget):
     def flagged_count(self) -> int:
         return sum(1 for v in self._levels if v == FLAGGED)
 
+    @property
+    def headings(self) -> tuple[int, ...]:
+        """The headings whose maps are on screen, in drawing order."""
+        return self._shown
+
+    def _robot_pose(self, state: int | None) -> tuple[int, int, int] | None:
+        if state is None or state < 0:
+            return None
+        return pose_of(state, self._cols)
+
+    def _layout_for(self, state: int | None) -> tuple[tuple[int, ...], tuple[int, int]]:
+        pose = self._robot_pose(state)
+        heading = self.pinned if self.pinned is not None else (pose[2] if pose else 0)
+        shown = shown_headings(self.maps, heading)
+        origin = self.origin
+        if pose is not None:
+            origin = (follow(origin[0], self.window[0], self._rows, pose[0]),
+                      follow(origin[1], self.window[1], self._cols, pose[1]))
+        return shown, origin
+
+    def _relayout(self) -> None:
+        self._shown, self.origin = self._layout_for(self.robot_state)
+        self._lines.clear()
+
     def _recompute(self) -> None:
         self._levels = confidence_levels(self.policy, self.metric, self.fraction)
         self._lines.clear()
+
+    def configure(self, scale: tuple[int, int], maps: int, per_row: int,
+                  window: tuple[int, int] | None = None) -> None:
+        """Show `maps` maps (8, 4 or 1), `per_row` side by side, cells `scale` = (columns, rows)."""
+        window = window or (self._rows, self._cols)
+        window = (min(window[0], self._rows), min(window[1], self._cols))
+        new = (tuple(scale), int(maps), int(per_row), window)
+        if new == (self.scale, self.maps, self.per_row, self.window):
+            return
+        self.scale, self.maps, self.per_row, self.window = new
+        self._relayout()
+        self.refresh(layout=True)
 
     def watch_metric(self) -> None:
         self._recompute()
@@ -143,96 +207,167 @@ class HeatmapView(Widget):
         self._lines.clear()
         self.refresh()
 
+    def watch_pinned(self) -> None:
+        self._relayout()
+        self.refresh()
+
+    def notify_style_update(self) -> None:
+        self._lines.clear()
+        self._bar_styles.clear()
+        super().notify_style_update()
+
     def watch_robot_state(self, old: int | None, new: int | None) -> None:
-        # Repaint only the cells the robot left and entered.
+        shown, origin = self._layout_for(new)
+        if (shown, origin) != (self._shown, self.origin):
+            # Another heading's map (or another part of a scrolling map): redraw it all.
+            self._shown, self.origin = shown, origin
+            self._lines.clear()
+            if self.is_mounted:
+                self.refresh()
+            return
+        # Repaint only the cells the robot left and entered, and the titles if its heading changed.
         regions = [r for r in (self.state_region(old), self.state_region(new)) if r is not None]
+        po, pn = self._robot_pose(old), self._robot_pose(new)
+        if po is not None and pn is not None and po[2] != pn[2]:
+            regions.extend(self._title_region(h) for h in (po[2], pn[2]) if h in self._shown)
         for region in regions:
-            self._lines.pop(region.y, None)
+            for y in range(region.y, region.bottom):
+                self._lines.pop(y, None)
         if regions and self.is_mounted:
             self.refresh(*regions)
 
     # -- geometry ---------------------------------------------------------
     @property
     def map_width(self) -> int:
-        return self._cols * CELL_W
+        return self.window[1] * self.scale[0]
+
+    @property
+    def block_height(self) -> int:
+        return 1 + self.window[0] * self.scale[1]
 
     def maps_per_row(self, width: int | None = None) -> int:
-        """8, 4, 2 or 1 maps side by side: the most that fit the width."""
-        width = self.size.width if width is None else width
-        for n in (8, 4, 2):
-            if n * self.map_width + (n - 1) <= width:
-                return n
-        return 1
+        """Maps side by side (set by the screen)."""
+        return self.per_row
 
-    def needed_height(self, width: int) -> int:
-        blocks = -(-N_MAPS // self.maps_per_row(width))
-        return blocks * (self._rows + 1) + LEGEND_LINES
+    def content_size(self) -> tuple[int, int]:
+        return heat_size(*self.window, self.scale, len(self._shown), self.per_row)
 
     def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
-        return self.needed_height(width)
+        return self.content_size()[1]
 
     def get_content_width(self, container: Size, viewport: Size) -> int:
-        fit = self.maps_per_row(container.width)
-        return fit * self.map_width + (fit - 1)
+        return self.content_size()[0]
+
+    def _map_origin(self, index: int) -> tuple[int, int]:
+        block, j = divmod(index, self.per_row)
+        return j * (self.map_width + HEAT_GAP), block * self.block_height
+
+    def _title_region(self, heading: int) -> Region:
+        x, y = self._map_origin(self._shown.index(heading))
+        return Region(x, y, self.map_width, 1)
 
     def state_region(self, state: int | None) -> Region | None:
-        """Content region of a state's cell, or None."""
-        if state is None or state < 0:
+        """Content region of a state's cell, or None when it is not on screen."""
+        pose = self._robot_pose(state)
+        if pose is None or pose[2] not in self._shown:
             return None
-        r, c, h = pose_of(state, self._cols)
-        per_row = self.maps_per_row()
-        block, j = divmod(h, per_row)
-        return Region(j * (self.map_width + 1) + c * CELL_W, block * (self._rows + 1) + 1 + r, CELL_W, 1)
+        r, c, h = pose
+        r0, c0 = self.origin
+        if not (0 <= r - r0 < self.window[0] and 0 <= c - c0 < self.window[1]):
+            return None
+        cw, ch = self.scale
+        x, y = self._map_origin(self._shown.index(h))
+        return Region(x + (c - c0) * cw, y + 1 + (r - r0) * ch, cw, ch)
 
     # -- drawing ----------------------------------------------------------
-    def cell_segment(self, state: int) -> Segment:
-        """Text and style of one state's cell."""
+    def _style(self, name: str) -> Style:
+        return self.get_component_rich_style(name, partial=True)
+
+    def cell_segment(self, state: int, row: int = 0) -> Segment | list[Segment]:
+        """Text and style of row `row` of one state's cell."""
+        cw, ch = self.scale
         cell = state // N_MAPS
         r, c = divmod(cell, self._cols)
         mono = self.mono
+        mid = row == ch // 2
         if self._obstacle[cell]:
-            return Segment("##" if mono else "██", style(color=240))
+            return Segment(("#" if mono else "█") * cw, self._style("heatmap--wall"))
         if (r, c) == self._goal:
-            return Segment(" " + BALL, style(color=226, bold=True))
+            return Segment((BALL if mid else "").center(cw), self._style("heatmap--goal"))
         if self._trap is not None and (r, c) == self._trap:
-            return Segment(" " + TRAP, style(color=196, bold=True))
+            return Segment((TRAP if mid else "").center(cw), self._style("heatmap--trap"))
         letter = ACTION_LETTERS[self._actions[state]]
         level = self._levels[state]
         robot = state == self.robot_state
-        if level == FLAGGED:
-            text = (ROBOT_MARK if robot else FLAGGED_GLYPH) + letter
-            if mono:
-                return Segment(text, style(reverse=True, bold=True, underline=robot))
-            return Segment(text, bg_style(FLAGGED_BG, 231, True, robot))
+        flagged = level == FLAGGED
+        shade = " " if (flagged or not mono) else RAMP_GLYPHS[level]
+        fill = " " if flagged else (shade if mono else LEVEL_BARS[level])
+        if row == 0:
+            mark = ROBOT_MARK if robot else (FLAGGED_GLYPH if flagged else shade)
+            label = (mark if (robot or flagged) else letter) if cw == 1 else mark + letter
+            rest = fill * (cw - len(label))
+        else:
+            label, rest = "", shade * cw  # the lower rows: plain colour (or the shade without colour)
         if mono:
-            text = (ROBOT_MARK if robot else RAMP_GLYPHS[level]) + letter
-            return Segment(text, style(bold=robot, reverse=robot))
-        bg = RAMP_BG[level]
-        text = (ROBOT_MARK if robot else " ") + letter
-        return Segment(text, bg_style(bg, 231 if robot else text_on(bg), robot, robot))
+            if flagged:
+                return Segment(label + rest, Style(reverse=True, bold=True, underline=robot))
+            return Segment(label + rest, Style(bold=robot, reverse=robot))
+        name = "heatmap--flagged" if flagged else f"heatmap--level-{level}"
+        style = self._style(name)
+        if robot:
+            style = style + self._style("heatmap--robot")
+        if not rest.strip():
+            return Segment(label + rest, style)
+        return [Segment(label, style), Segment(rest, self._bar_style(name))]
+
+    def _bar_style(self, name: str) -> Style:
+        """The level's colours with the ink a quarter of the way from the background: the bar is a texture, not text."""
+        cached = self._bar_styles.get(name)
+        if cached is None:
+            from textual.color import Color
+
+            base = self._style(name)
+            ink, paper = base.color, base.bgcolor
+            if ink is None or paper is None:
+                cached = base
+            else:
+                mixed = Color.from_rich_color(paper).blend(Color.from_rich_color(ink), 0.25)
+                cached = Style(color=mixed.rich_color, bgcolor=paper)
+            self._bar_styles[name] = cached
+        return cached
 
     def _title(self, h: int) -> str:
-        return f"{HEADINGS[h]} {ARROWS[h]}"
+        text = f"{HEADINGS[h]} {ARROWS[h]}"
+        if len(self._shown) < N_MAPS:
+            hint = " pinned · h" if self.pinned is not None else " · h: pin"
+            if len(text) + len(hint) <= self.map_width:
+                text += hint
+        return text
 
-    def _legend(self, i: int) -> list[Segment]:
-        plain = Style()
+    def _legend(self, i: int, width: int) -> list[Segment]:
+        plain = self._style("heatmap--legend")
         if i == 0:
-            pct = round(self.fraction * 100, 1)
-            pct_txt = f"{pct:g}%"
-            return [Segment(f"metric {self.metric} · flagged {pct_txt} ({self.flagged_count} states)", plain)]
+            pct = f"{round(self.fraction * 100, 1):g}%"
+            options = (f"metric {self.metric} · flagged {pct} ({self.flagged_count} states)",
+                       f"{self.metric} · flagged {pct}", f"flagged {pct}")
+            return [Segment(next((t for t in options if len(t) <= width), options[-1]), plain)]
         if i == 1:
             segs = [Segment("low ", plain)]
             if self.mono:
-                segs.append(Segment(FLAGGED_GLYPH, Style(reverse=True)))
+                segs.append(Segment(FLAGGED_GLYPH, Style(reverse=True, bold=True)))
                 segs.append(Segment("".join(dict.fromkeys(RAMP_GLYPHS)), plain))
+                used = 4 + 1 + len(set(RAMP_GLYPHS))
             else:
-                segs.append(Segment(FLAGGED_GLYPH, bg_style(FLAGGED_BG, 231, bold=True)))
-                segs.extend(Segment(" ", bg_style(bg)) for bg in RAMP_BG)
-            segs.append(Segment(" high  ", plain))
-            segs.append(Segment("!", Style(bold=True)))
-            segs.append(Segment("=asks for help", plain))
+                segs.append(Segment(FLAGGED_GLYPH, self._style("heatmap--flagged")))
+                segs.extend(Segment(" ", self._style(f"heatmap--level-{k}")) for k in range(N_LEVELS))
+                used = 4 + 1 + N_LEVELS
+            segs.append(Segment(" high", plain))
+            if used + 5 + 18 <= width:
+                segs.append(Segment("   ! = asks for help", plain))
             return segs
-        return [Segment(f"{ROBOT_MARK}=robot  L/R/F=policy action", plain)]
+        options = ("◆ = robot   L/R/F = policy action" + ("   h = heading" if len(self._shown) < N_MAPS else ""),
+                   "◆ = robot   L/R/F = policy action", "◆ robot  L/R/F action", "◆ robot")
+        return [Segment(next((t for t in options if len(t) <= width), options[-1]), plain)]
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
@@ -240,30 +375,43 @@ class HeatmapView(Widget):
         if cached is not None and cached.cell_length == width:
             return cached
         base = self.rich_style
-        per_row = self.maps_per_row(width)
-        blocks = -(-N_MAPS // per_row)
-        block_h = self._rows + 1
+        per_row = self.per_row
+        shown = self._shown
+        blocks = -(-len(shown) // per_row)
+        block_h = self.block_height
+        cw, ch = self.scale
+        r0, c0 = self.origin
+        rows, cols = self.window
+        robot_heading = self._robot_pose(self.robot_state)
+        robot_heading = robot_heading[2] if robot_heading else None
         segs: list[Segment] = []
         if y < blocks * block_h:
             block, within = divmod(y, block_h)
             for j in range(per_row):
-                h = block * per_row + j
-                if h >= N_MAPS:
+                index = block * per_row + j
+                if index >= len(shown):
                     break
+                h = shown[index]
                 if j:
-                    segs.append(Segment(" "))
+                    segs.append(Segment(" " * HEAT_GAP))
                 if within == 0:
-                    segs.append(Segment(self._title(h).ljust(self.map_width), Style(bold=True)))
+                    name = "heatmap--title-robot" if h == robot_heading else "heatmap--title"
+                    segs.append(Segment(self._title(h)[: self.map_width].ljust(self.map_width), self._style(name)))
                 else:
-                    row_base = ((within - 1) * self._cols) * N_MAPS + h
-                    segs.extend(self.cell_segment(row_base + c * N_MAPS) for c in range(self._cols))
+                    r, row = divmod(within - 1, ch)
+                    row_base = ((r0 + r) * self._cols) * N_MAPS + h
+                    for c in range(c0, c0 + cols):
+                        seg = self.cell_segment(row_base + c * N_MAPS, row)
+                        if isinstance(seg, list):
+                            segs.extend(seg)
+                        else:
+                            segs.append(seg)
         elif y - blocks * block_h < LEGEND_LINES:
-            segs = self._legend(y - blocks * block_h)
+            segs = self._legend(y - blocks * block_h, width or self.content_size()[0])
         strip = Strip(Segment.apply_style(segs, base)).adjust_cell_length(width, base)
         self._lines[y] = strip
         return strip
 
     def line_text(self) -> list[str]:
         """The whole map as plain text, a line a row (tests and screenshots)."""
-        height = self.needed_height(self.size.width or 200)
-        return [self.render_line(y).text for y in range(height)]
+        return [self.render_line(y).text for y in range(self.content_size()[1])]

@@ -1,13 +1,33 @@
-"""The supervision screen body: grid, heatmaps and cards side by side, plus status.
+"""The supervision screen body: maze, confidence maps and cards, plus the status line.
 
-Given a `RoundEngine`, a `Policy` and a `CardGame`, this widget draws them and
-routes the keys; the demo app and the study's round screen both use it. It
-does not own a timer: its screen moves the clock (`advance(t)` or `step()`)
-and gives it `clock()` for the time of key presses and clicks.
+Given an engine, a `Policy` and a `CardGame`, this widget draws them and
+routes the keys; the demo app, the study's round screen (and any replay or
+live view) use it. It does not own a timer: its screen moves the clock
+(`advance(t)` or `step()`) and gives it `clock()` for the time of key presses
+and clicks.
+
+The engine can be a `core.study.round.RoundEngine` or anything with the same
+surface: `env` (with `goal`, `trap`), `state` (-1 before the start), `pose`
+(row, col, heading), `in_control` ("robot"/"human"), `alarm_active`,
+`stuck`, `t`, `remaining_s` (None when untimed), `finished`, `stats` (with
+`targets_found`, `handovers`, `alarms`), `controller` (optional
+`uses_toggle`, `retune(metric=, fraction=, policy=)`), the methods
+`advance(t)`, `step()`, `human_toggle(t)`, `human_action(index, t)` (each
+returning a list of event dicts) and a writable `on_alarm(beeps)` callback.
+A read-only view (a replay) can set `readonly=True`: then no key reaches the
+engine.
+
+Layout: on every resize `tui.widgets.sizing.plan` picks the arrangement of
+the three panels, the cell scale of the maze and the maps, how many maps show
+at once (8, 4 or 1) and the card size, for any area from 80x24 up; a maze
+too big even then is shown through a window that follows the robot. Only an
+area too small for a window of a few cells says "terminal too small".
 
 Key split (robot keys never flip a card, card keys never move the robot):
 robot: Space (take / return control), ←/l (L), →/r (R), ↑/f (F);
-cards: mouse click, or w/a/s/d to move the cursor and Enter to flip.
+cards: mouse click, or w/a/s/d to move the cursor and Enter to flip;
+maps: h shows the next heading when fewer than eight maps fit (pins it; after
+NW it follows the robot again).
 """
 
 from __future__ import annotations
@@ -19,23 +39,24 @@ from typing import Any, Callable
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal, Vertical
+from textual.containers import Container, Vertical
 from textual.message import Message
 from textual.widget import Widget
 from textual.widgets import Static
 
 from .cards import CardBoard
-from .grid import HEADER_MIN_WIDTH, GridView
-from .heatmap import HeatmapView
+from .grid import GridView
+from .heatmap import N_MAPS, HeatmapView
+from .sizing import Plan, minimum_size, plan
 from .status import StatusBar, StatusInfo
 from core.sim.trigger import DEFAULT_FRACTION
 
 WIDGETS_TCSS = Path(__file__).with_name("widgets.tcss")
-"""Stylesheet of these widgets: add it to the CSS_PATH of any app or screen using them."""
+"""Stylesheet of these widgets: add it to the CSS_PATH of any app or screen using them, and mix
+`tui.themes.ThemedApp` into that app (its theme variables give the colours)."""
 
 ACTION_INDEX = {"L": 0, "R": 1, "F": 2}
-PANEL_CHROME = 4
-"""Columns a panel adds around its widget: round border and 1-cell padding each side."""
+STATUS_LINES = 1
 
 
 class SupervisionView(Widget, can_focus=True):
@@ -51,6 +72,7 @@ class SupervisionView(Widget, can_focus=True):
         Binding("s", "card_cursor(1, 0)", "card down", show=False),
         Binding("d", "card_cursor(0, 1)", "card right", show=False),
         Binding("enter", "card_flip", "flip card", key_display="⏎"),
+        Binding("h", "cycle_heading", "heading"),
     ]
 
     @dataclass
@@ -93,6 +115,7 @@ class SupervisionView(Widget, can_focus=True):
         fraction: float = DEFAULT_FRACTION,
         mono: bool = False,
         show_heatmap: bool = True,
+        readonly: bool = False,
         *,
         name: str | None = None,
         id: str | None = None,
@@ -111,12 +134,16 @@ class SupervisionView(Widget, can_focus=True):
         """Shown in the status bar; the screen owning the clock decides what it means."""
         self.note = ""
         """Extra status-bar text."""
+        self.readonly = readonly
+        """No key reaches the engine (a replay)."""
         self._finished_posted = False
+        self.layout_plan: Plan | None = None
+        """The layout in force (None before the first resize)."""
         engine.on_alarm = self._on_alarm
 
     def compose(self) -> ComposeResult:
         yield Static("", id="too-small")
-        with Horizontal(id="panels"):
+        with Container(id="panels"):
             with Vertical(id="grid-panel", classes="panel") as panel:
                 panel.border_title = "robot"
                 yield GridView(self.policy.layout, self.engine.env, mono=self.mono, id="grid")
@@ -152,70 +179,107 @@ class SupervisionView(Widget, can_focus=True):
         return self.query_one(StatusBar)
 
     # -- size ---------------------------------------------------------------
-    HEATMAPS_PER_ROW = (8, 4, 2, 1)
-    """Side-by-side heatmap counts the heatmap widget may pick (the most that fit its width)."""
-
-    def needed_size(self, grid_cell: int = 2, per_row: int = 2) -> tuple[int, int]:
-        """(width, height) this view needs: grid cells `grid_cell` wide, `per_row` heatmaps side by side."""
+    def plan_for(self, width: int, height: int) -> Plan:
+        """The layout for a view of width x height cells (the status line included)."""
         layout = self.policy.layout
-        grid_w, grid_h = max(layout.cols * grid_cell + 2, HEADER_MIN_WIDTH), layout.rows + 4
-        card_w, card_h = self.board.size_needed if self.is_mounted else (23, 12)
-        width = grid_w + card_w + 2 * PANEL_CHROME
-        height = max(grid_h, card_h)
-        if self.show_heatmap:
-            blocks = -(-8 // per_row)
-            width += per_row * layout.cols * 2 + per_row - 1 + PANEL_CHROME
-            height = max(height, blocks * (layout.rows + 1) + 3)
-        return width, height + 2 + 1  # panel borders, status bar
+        return plan(int(width), int(height) - STATUS_LINES, (layout.rows, layout.cols),
+                    (self.cards.rows, self.cards.cols), show_heatmap=self.show_heatmap)
 
-    def arrangements(self, grid_cell: int = 2) -> list[tuple[int, int]]:
-        """The sizes that fit the view, one per heatmap row width; none needs more of both than another.
-
-        A wide maze fits short and wide terminals with two maps a row, or narrow
-        and tall ones with one; a tall narrow maze fits with eight a row.
-        """
-        sizes = sorted({self.needed_size(grid_cell, n) for n in (self.HEATMAPS_PER_ROW if self.show_heatmap else (2,))})
-        return [a for a in sizes if not any(b != a and b[0] <= a[0] and b[1] <= a[1] for b in sizes)]
-
-    def fits(self, width: int, height: int, grid_cell: int = 2) -> bool:
-        """True if some arrangement fits (the heatmaps then pick at least that many a row)."""
-        return any(width >= w and height >= h for w, h in self.arrangements(grid_cell))
+    def fits(self, width: int, height: int) -> bool:
+        """True if some layout fits a view of width x height."""
+        return self.plan_for(width, height).fits
 
     def min_terminal_size(self) -> tuple[int, int]:
-        """The smallest-area terminal size that fits, counting what the screen adds around this view."""
-        return min(self.min_terminal_sizes(), key=lambda wh: wh[0] * wh[1])
-
-    def min_terminal_sizes(self) -> list[tuple[int, int]]:
-        """Every terminal size of `arrangements`, counting what the screen adds around this view."""
+        """About the smallest terminal that shows the panels, counting what the screen adds around this view."""
+        layout = self.policy.layout
+        w, h = minimum_size((layout.rows, layout.cols), (self.cards.rows, self.cards.cols),
+                            show_heatmap=self.show_heatmap)
         app_w, app_h = self.app.size
         extra_w = max(0, app_w - self.size.width) if self.size.width else 0
         extra_h = max(0, app_h - self.size.height) if self.size.height else 0
-        return [(w + extra_w, h + extra_h) for w, h in self.arrangements()]
+        return w + extra_w, h + STATUS_LINES + extra_h
+
+    def min_terminal_sizes(self) -> list[tuple[int, int]]:
+        return [self.min_terminal_size()]
 
     @property
     def too_small(self) -> bool:
         return self.has_class("-too-small")
+
+    @property
+    def heading_keys(self) -> bool:
+        """True when fewer than eight maps show (the `h` key picks the heading)."""
+        heat = self.heatmap
+        return heat is not None and heat.maps < N_MAPS
 
     def on_resize(self) -> None:
         self._check_size()
 
     def _check_size(self) -> None:
         w, h = self.size
-        # Wide maze cells where they still leave the heatmaps and cards room.
-        self.grid.preferred_cell_width = 3 if self.fits(w, h, 3) else 2
-        small = not self.fits(w, h)
+        if not (w and h):
+            return
+        p = self.plan_for(w, h)
+        small = not p.fits
         if small:
             aw, ah = self.app.size
-            # The size needing the least enlargement of this terminal first, one alternative after it.
-            sizes = sorted(self.min_terminal_sizes(), key=lambda wh: max(wh[0], aw) * max(wh[1], ah))
-            need = f"{sizes[0][0]}x{sizes[0][1]}" + (f" (or {sizes[1][0]}x{sizes[1][1]})" if len(sizes) > 1 else "")
-            self.query_one("#too-small", Static).update(f"terminal too small: need at least {need}, have {aw}x{ah}")
+            nw, nh = self.min_terminal_size()
+            self.query_one("#too-small", Static).update(
+                f"terminal too small: need at least {nw}x{nh}, have {aw}x{ah}")
+        else:
+            self._apply_plan(p)
         changed = small != self.has_class("-too-small")
         self.set_class(small, "-too-small")
         if changed:
             self.refresh_bindings()
-        if changed and w and h:  # not before the first layout (size 0 x 0)
             self.post_message(self.SizeChecked(small))
+
+    def _apply_plan(self, p: Plan) -> None:
+        before = self.heading_keys
+        self.layout_plan = p
+        for name in ("row", "left", "top"):
+            self.set_class(p.arrangement == name, f"-{name}")
+        self.set_class(p.padding == 0, "-tight")
+        self.grid.configure(p.grid_scale, p.window)
+        heat = self.heatmap
+        if heat is not None:
+            heat.configure(p.heat_scale, p.maps, p.per_row, p.window)
+        self.board.configure(p.card)
+        self._arrange(p)
+        if before != self.heading_keys:
+            self.refresh_bindings()
+
+    def _arrange(self, p: Plan) -> None:
+        """Place the panels on #panels' grid: widths and heights from the plan, the rest to the maps."""
+        panels = self.query_one("#panels")
+        chrome = 2 + 2 * p.padding
+        gw, gh = p.grid[0] + chrome, p.grid[1] + 2
+        cw, ch = p.cards[0] + chrome, p.cards[1] + 2
+        styles = panels.styles
+        heat_panel = self.query("#heat-panel")
+        card_panel = self.query_one("#card-panel")
+        if not heat_panel:
+            styles.grid_size_columns, styles.grid_size_rows = 2, 1
+            styles.grid_columns, styles.grid_rows = f"{gw} 1fr", "1fr"
+            return
+        heat_panel = heat_panel.first()
+        if p.arrangement == "top":
+            if panels.children.index(card_panel) > panels.children.index(heat_panel):
+                panels.move_child(card_panel, before=heat_panel)
+        elif panels.children.index(card_panel) < panels.children.index(heat_panel):
+            panels.move_child(card_panel, after=heat_panel)
+        if p.arrangement == "row":
+            styles.grid_size_columns, styles.grid_size_rows = 3, 1
+            styles.grid_columns, styles.grid_rows = f"{gw} 1fr {cw}", "1fr"
+            heat_panel.styles.row_span, heat_panel.styles.column_span = 1, 1
+        elif p.arrangement == "left":
+            styles.grid_size_columns, styles.grid_size_rows = 2, 2
+            styles.grid_columns, styles.grid_rows = f"{max(gw, cw)} 1fr", f"{gh} 1fr"
+            heat_panel.styles.row_span, heat_panel.styles.column_span = 2, 1
+        else:
+            styles.grid_size_columns, styles.grid_size_rows = 2, 2
+            styles.grid_columns, styles.grid_rows = f"{gw} 1fr", f"{max(gh, ch)} 1fr"
+            heat_panel.styles.row_span, heat_panel.styles.column_span = 1, 2
 
     # -- clock --------------------------------------------------------------
     def advance(self, t: float) -> list[dict]:
@@ -293,6 +357,10 @@ class SupervisionView(Widget, can_focus=True):
         # Nothing acts unseen while "terminal too small" replaces the panels.
         if self.too_small:
             return False
+        if action == "cycle_heading":
+            return self.heading_keys
+        if self.readonly:
+            return False
         # Space only where the controller hands control over on it (human-initiated).
         if action == "toggle":
             return bool(getattr(self.engine.controller, "uses_toggle", False))
@@ -313,6 +381,22 @@ class SupervisionView(Widget, can_focus=True):
 
     def action_card_flip(self) -> None:
         self.board.flip_cursor()
+
+    def action_cycle_heading(self) -> None:
+        """Pin the next heading's map; after the last one, follow the robot again."""
+        heat = self.heatmap
+        if heat is None:
+            return
+        if heat.pinned is None:
+            pose = self.engine.pose if self.engine.state >= 0 else (0, 0, 0)
+            heat.pinned = (int(pose[2]) + 1) % N_MAPS
+        elif (heat.pinned + 1) % N_MAPS == self._robot_heading():
+            heat.pinned = None
+        else:
+            heat.pinned = (heat.pinned + 1) % N_MAPS
+
+    def _robot_heading(self) -> int:
+        return int(self.engine.pose[2]) if self.engine.state >= 0 else 0
 
     @on(CardBoard.Flipped)
     def _card_flipped(self) -> None:
