@@ -68,13 +68,25 @@ def step_text(step: tuple) -> str:
     return "the end screen"
 
 
+QUIT_WINDOW_S = 2.0
+"""Seconds within which a second Ctrl+Q must follow the first to stop a running session."""
+
+
+
 class StudyApp(ThemedApp, App[int]):
-    """One participant's session, from the start screen to the end screen."""
+    """One participant's session, from the start screen to the end screen.
+
+    Participant mode: no command palette (no theme switching or quitting from
+    it in the middle of a round), no quit key in any footer, and once the
+    session has begun a stop needs Ctrl+Q (or Ctrl+C) twice within
+    `QUIT_WINDOW_S`; the first press only says so.
+    """
 
     CSS_PATH = [WIDGETS_TCSS, "study.tcss"]
     TITLE = "handover study"
+    ENABLE_COMMAND_PALETTE = False
     BINDINGS = [
-        Binding("ctrl+q", "quit_study", "Quit (resumable)", priority=True),
+        Binding("ctrl+q", "quit_study", "Quit", show=False, priority=True),
         Binding("ctrl+c", "quit_study", "Quit", show=False, priority=True),
     ]
 
@@ -135,7 +147,8 @@ class StudyApp(ThemedApp, App[int]):
         self.autotick = autotick
         self.log_options = dict(log_options or {})
         self.show_heatmap = show_heatmap
-        self.mono = mono
+        self.mono = bool(mono) or self.no_color
+        """Glyph shades instead of colours (--mono, --no-color or NO_COLOR)."""
         self.exit_message: str | None = None
         """One line the CLI prints after the app ends (where the log is, how to resume)."""
         self.alarms_rung = 0
@@ -147,6 +160,8 @@ class StudyApp(ThemedApp, App[int]):
         self.round_results: dict[int, RoundResult] = {}
         self._tlx: dict | None = None
         self._start: StartScreen | None = None
+        self._quit_armed_at: float | None = None
+        """Clock time of the first Ctrl+Q of a pair, or None."""
 
     # ---- start and policy ---------------------------------------------
 
@@ -398,6 +413,19 @@ class StudyApp(ThemedApp, App[int]):
     # ---- leaving --------------------------------------------------------
 
     def action_quit_study(self) -> None:
+        """Quit; once the session has begun, only on a second press within QUIT_WINDOW_S."""
+        if self.stage not in ("start", "end") and self.session is not None:
+            now = self.clock()
+            armed = self._quit_armed_at
+            if armed is None or not 0 <= now - armed <= QUIT_WINDOW_S:
+                self._quit_armed_at = now
+                self.notify(f"Press Ctrl+Q again within {QUIT_WINDOW_S:g} s to stop the session "
+                            "(it can be resumed).", title="Stop the session?", severity="warning",
+                            timeout=QUIT_WINDOW_S)
+                return
+        self._quit_now()
+
+    def _quit_now(self) -> None:
         """Quit; an unfinished session keeps its journal and can be resumed."""
         if self.stage == "end" or self.session is None:
             self.exit(0, return_code=0)

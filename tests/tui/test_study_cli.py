@@ -130,7 +130,7 @@ async def test_app_trains_in_a_worker_creates_the_log_and_quits_resumably(tmp_pa
         await pilot.press("enter")
         await pilot.pause()
         assert isinstance(app.screen, OnboardingScreen)  # no round played yet: instructions again
-        await pilot.press("ctrl+q")
+        await pilot.press("ctrl+q", "ctrl+q")  # twice: the session has begun
         await pilot.pause()
     assert app.session.pending == ("round", 0)
 

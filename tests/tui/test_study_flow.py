@@ -177,7 +177,7 @@ async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout,
         await pilot.press("n")
         await play_round(pilot, clock)  # P03 is odd: robot first
         await wait_for(pilot, TlxScreen)
-        await pilot.press("ctrl+q")
+        await pilot.press("ctrl+q", "ctrl+q")  # twice: the session has begun
         await pilot.pause()
     assert app.return_code == 1
     assert app.exit_message.startswith("session P03 stopped before the surveys of round 1;")
@@ -200,7 +200,7 @@ async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout,
         await pilot.press("space", "up")
         logged = len(round2.engine.events)
         assert logged >= 3
-        await pilot.press("ctrl+q")
+        await pilot.press("ctrl+q", "ctrl+q")
         await pilot.pause()
     assert app.return_code == 1 and "stopped during round 2;" in app.exit_message
     journal, _ = read_journal(tmp_path / "P03.jsonl")

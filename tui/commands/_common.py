@@ -89,3 +89,15 @@ def progress_bar(description: str, enabled: bool = True):
             bar.update(task, completed=done, total=total)
 
         yield update
+
+
+def check_theme(name: str | None) -> None:
+    """InputError unless `name` is None or a theme the apps know."""
+    if name is None:
+        return
+    from core.errors import InputError
+    from tui.themes import theme_names
+
+    known = theme_names()
+    if name not in known:
+        raise InputError("--theme", f"unknown theme {name!r} (known: {', '.join(known)})")

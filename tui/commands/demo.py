@@ -16,7 +16,8 @@ def register(sub) -> None:
         description="Train (cached per layout and seed) or load a policy, then show the robot running with "
         "its per-heading confidence maps and the card game. Keys: space take/return control; "
         "←/l →/r ↑/f robot actions L/R/F; w/a/s/d + Enter or the mouse for the cards; p pause; "
-        "n or . single step; m switch metric; +/- flagged fraction; q quit.",
+        "n or . single step; m switch metric; +/- flagged fraction; h next heading's map (when fewer than eight "
+        "fit); q quit.",
     )
     p.add_argument("--layout", default=None, metavar="FILE|NAME", help="layout YAML file or shipped layout name (default: the paper's 5x12 maze)")
     p.add_argument("--controller", default="robot", metavar="NAME", help="handover controller: robot (default), human, autonomous, teleop")
@@ -29,6 +30,8 @@ def register(sub) -> None:
     p.add_argument("--rate", type=float, default=2.0, metavar="HZ", help="robot actions per second (default 2)")
     add_settings_args(p)
     p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
+    p.add_argument("--theme", default=None, metavar="NAME",
+                   help="colours: handover-dark (default), handover-light, handover-contrast, or a Textual theme")
     p.set_defaults(run=run)
 
 
@@ -56,6 +59,9 @@ def run(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise InputError("--episodes", f"must be >= 1, got {args.episodes}")
 
+    from ._common import check_theme
+
+    check_theme(args.theme)
     settings = settings_from_args(args, **{"train.episodes": ("--episodes", args.episodes)})
 
     layout = load_named_layout(args.layout) if (args.layout or not args.policy) else None
@@ -80,6 +86,7 @@ def run(args) -> int:
         policy=policy,
         settings=settings,
         mono=args.no_color,
+        theme=args.theme,
     )
     app.run()
     message = getattr(app, "exit_message", None)

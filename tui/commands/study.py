@@ -15,7 +15,8 @@ def register(sub) -> None:
         "once to SESSIONS/ID.jsonl and the session record written to SESSIONS/ID.json; an existing session is "
         "never overwritten, an interrupted one continues with --resume ID.",
         epilog="keys: Space take/return control, ←/→/↑ (or l/r/f) drive the robot, w/a/s/d + Enter or a click "
-        "turn cards, Ctrl+Q quits (the session stays resumable)",
+        "turn cards, h the next heading's map (when fewer than eight fit); the experimenter stops a session with "
+        "Ctrl+Q twice within 2 s (it stays resumable)",
     )
     p.add_argument("--participant", metavar="ID", help="participant id, e.g. P07 (letters, digits, _ and -)")
     p.add_argument("--config", metavar="FILE", help="study config YAML (default: the shipped studies/paper.yaml)")
@@ -28,6 +29,8 @@ def register(sub) -> None:
     p.add_argument("--order", metavar="A,B", help="condition order instead of counterbalancing, e.g. robot,human")
     p.add_argument("--no-heatmap", action="store_true", help="hide the confidence heatmaps during the rounds")
     p.add_argument("--mono", "--no-color", dest="mono", action="store_true", help="glyph shades instead of colours")
+    p.add_argument("--theme", default=None, metavar="NAME",
+                   help="colours: handover-dark (default), handover-light, handover-contrast, or a Textual theme")
     p.set_defaults(run=run)
 
 
@@ -55,7 +58,9 @@ def build_app(args, **app_options):
     from core.study.session import SessionLog, check_new_session
 
     from ..study_app import StudyApp
+    from ._common import check_theme
 
+    check_theme(getattr(args, "theme", None))
     sessions = Path(args.sessions_dir)
     log = None
     if args.resume:
@@ -108,6 +113,7 @@ def build_app(args, **app_options):
         log=log,
         show_heatmap=not args.no_heatmap,
         mono=args.mono,
+        theme=getattr(args, "theme", None),
         **app_options,
     )
 
@@ -117,6 +123,10 @@ def run(args) -> int:
 
     from ..study_app import resume_hint
 
+    if args.mono:
+        import os
+
+        os.environ["NO_COLOR"] = "1"  # Textual's own monochrome filter reads it at App creation
     app = build_app(args)
     try:
         app.run()

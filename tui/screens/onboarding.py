@@ -83,7 +83,6 @@ class OnboardingScreen(Screen[bool]):
     BINDINGS = [
         Binding("enter,right", "next_page", "Next"),
         Binding("left,backspace", "previous_page", "Back"),
-        Binding("q", "app.quit_study", "Quit"),
     ]
 
     def __init__(self, config: Any, condition_order: list[str], **kwargs) -> None:

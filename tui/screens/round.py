@@ -48,7 +48,7 @@ class RoundResult:
 class RoundScreen(Screen[RoundResult]):
     """Runs one round; dismisses with a RoundResult when the engine finishes."""
 
-    BINDINGS = [Binding("ctrl+q", "app.quit_study", "Quit (resumable)", priority=True)]
+    BINDINGS = [Binding("ctrl+q", "app.quit_study", "Quit", show=False, priority=True)]
 
     def __init__(
         self,

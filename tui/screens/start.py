@@ -17,6 +17,18 @@ CONDITION_NAMES = {
 }
 
 
+EXPERIMENTER_KEYS = (
+    ("Ctrl+Q twice within 2 s", "stop the session (after this screen); it resumes with --resume"),
+    ("Ctrl+C twice", "the same"),
+    ("q or Ctrl+Q", "quit here, before the session starts"),
+)
+"""Keys for the experimenter: listed on this screen, never in the participant's footer."""
+
+
+def experimenter_keys_text() -> str:
+    return "[b]Experimenter keys[/b]\n" + "\n".join(f"  {key:<24} {what}" for key, what in EXPERIMENTER_KEYS)
+
+
 class StartScreen(Screen[bool]):
     """Shows the participant id, condition order and settings; Enter begins."""
 
@@ -63,6 +75,7 @@ class StartScreen(Screen[bool]):
                 yield Static("\n".join(lines), id="start-info")
                 yield Static("Preparing ...", id="start-status")
                 yield Static("Press Enter (or the button) when the participant is ready.", classes="hint")
+                yield Static(experimenter_keys_text(), id="start-keys", classes="hint")
                 yield MouseButton("Begin", id="begin", variant="primary", disabled=True)
         yield Footer()
 
