@@ -90,6 +90,12 @@ class StudyApp(ThemedApp, App[int]):
         Binding("ctrl+c", "quit_study", "Quit", show=False, priority=True),
     ]
 
+    SHORT_HEIGHT = 32
+    """Below this many rows the boxes of the start, instruction and survey screens lose their margins."""
+
+    def on_resize(self, event) -> None:
+        self.set_class(event.size.height < self.SHORT_HEIGHT, "-short")
+
     @dataclass
     class TrainingProgress(Message):
         """Episodes trained so far (posted from the training thread)."""

@@ -25,9 +25,9 @@ PAGES = (
     (
         "Two tasks at once",
         "In this study you do two things at the same time:\n\n"
-        "  • [b]Supervise a robot[/b] (left panel) that drives around a small maze looking for a "
+        "  • [b]Supervise a robot[/b] (the panel titled robot) that drives around a small maze looking for a "
         "tennis ball ●. Each time it reaches the ball, it counts one target and starts again somewhere else.\n"
-        "  • [b]Play a memory game[/b] (right panel): find pairs of matching cards.\n\n"
+        "  • [b]Play a memory game[/b] (the panel titled cards): find pairs of matching cards.\n\n"
         "Goal: the robot should find as many balls as possible, and you should find as many "
         "card pairs as possible. There are two rounds of {round_s:g} seconds each.",
     ),
@@ -36,8 +36,8 @@ PAGES = (
         "The robot is the arrow in the maze (↑ ↗ → ...), pointing where it faces; ◆ marks it on the confidence "
         "maps. It moves by itself, {rate:g} actions a second.\n\n"
         "  • The ball ● is its target. The trap ✖ catches it for {trap:g} seconds.\n"
-        "  • The middle panel shows how confident the robot is in every place and direction "
-        "(red = it is unsure there).\n\n"
+        "  • The panel titled confidence by heading shows how confident the robot is in every place and "
+        "direction (magenta with ! = it is unsure there; h shows another direction when only one fits).\n\n"
         "When you control the robot, three keys drive it:\n"
         "    ← or l   turn left      → or r   turn right      ↑ or f   one step forward",
     ),
@@ -52,7 +52,7 @@ PAGES = (
     (
         "Robot-initiated round",
         "In one round [b]the robot asks for help[/b]: when it is unsure, it stops, beeps and shows "
-        "a red ALARM. Give it [b]one[/b] action (← → or ↑). It then checks again: if it is sure now "
+        "an ALARM banner. Give it [b]one[/b] action (← → or ↑). It then checks again: if it is sure now "
         "it goes on by itself, otherwise it asks again.",
     ),
     (

@@ -18,15 +18,14 @@ CONDITION_NAMES = {
 
 
 EXPERIMENTER_KEYS = (
-    ("Ctrl+Q twice within 2 s", "stop the session (after this screen); it resumes with --resume"),
-    ("Ctrl+C twice", "the same"),
-    ("q or Ctrl+Q", "quit here, before the session starts"),
+    ("Ctrl+Q Ctrl+Q", "stop the session later on (twice within 2 s; resume with --resume)"),
+    ("q", "quit now, before the session starts"),
 )
 """Keys for the experimenter: listed on this screen, never in the participant's footer."""
 
 
 def experimenter_keys_text() -> str:
-    return "[b]Experimenter keys[/b]\n" + "\n".join(f"  {key:<24} {what}" for key, what in EXPERIMENTER_KEYS)
+    return "[b]Experimenter keys[/b]\n" + "\n".join(f"  {key:<14} {what}" for key, what in EXPERIMENTER_KEYS)
 
 
 class StartScreen(Screen[bool]):
