@@ -1,7 +1,8 @@
-"""Snapshots of the demo's main screen at fixed sizes, the clock stopped, fixed seeds.
+"""Snapshots of the demo's main screen at the sizes people use, and of a study round at 80x24.
 
-Update after an intended change of the look with
-`.venv/bin/python -m pytest tests/tui/test_snapshots.py --snapshot-update`.
+The clock is stopped and the seeds fixed. Update after an intended change of
+the look with `.venv/bin/python -m pytest tests/tui/test_snapshots.py --snapshot-update`,
+after looking at each new picture.
 """
 
 from __future__ import annotations
@@ -12,7 +13,12 @@ from core.sim.config import Settings, TrainConfig
 from core.sim.layout import load_layout
 from core.sim.policyfile import train_policy
 from core.resources import default_layout_path
+from core.study.config import StudyConfig
 from tui.demo_app import DemoApp
+from tui.screens.round import RoundScreen
+from tui.study_app import StudyApp
+
+from study_helpers import FakeClock, to_practice, wait_for
 
 
 @pytest.fixture(autouse=True)
@@ -36,9 +42,10 @@ async def _settle(pilot):
     await pilot.pause()
 
 
-def test_main_screen_160x50(snap_compare, policy):
+@pytest.mark.parametrize("size", [(80, 24), (120, 40), (160, 50), (200, 60)], ids=lambda s: f"{s[0]}x{s[1]}")
+def test_demo(snap_compare, policy, size):
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
-    assert snap_compare(app, terminal_size=(160, 50), run_before=_settle)
+    assert snap_compare(app, terminal_size=size, run_before=_settle)
 
 
 def test_human_in_control_120x40(snap_compare, policy):
@@ -51,6 +58,25 @@ def test_human_in_control_120x40(snap_compare, policy):
     assert snap_compare(app, terminal_size=(120, 40), run_before=run_before)
 
 
-def test_too_small_80x24(snap_compare, policy):
+def test_too_small_60x20(snap_compare, policy):
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
-    assert snap_compare(app, terminal_size=(80, 24), run_before=_settle)
+    assert snap_compare(app, terminal_size=(60, 20), run_before=_settle)
+
+
+def test_study_round_80x24(snap_compare, policy, tmp_path):
+    clock = FakeClock()
+    app = StudyApp(config=StudyConfig(round_s=60.0, episodes=60), layout=policy.layout, participant="P01",
+                   condition_order=["robot", "human"], sessions_dir=tmp_path, policy=policy, clock=clock,
+                   autotick=False, log_options={"durable": False})
+
+    async def run_before(pilot):
+        await to_practice(pilot)
+        await pilot.press("n")
+        screen = await wait_for(pilot, RoundScreen)
+        for t in (1.0, 2.0, 3.0):
+            clock.t += 1.0
+            screen.tick(t)
+        await pilot.press("d", "enter")
+        await pilot.pause()
+
+    assert snap_compare(app, terminal_size=(80, 24), run_before=run_before)
