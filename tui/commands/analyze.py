@@ -157,6 +157,9 @@ def run(args) -> int:
 
         figures = write_figures(report, args.plots)
     print_report(console, report, loaded)
+    from ._charts import means_chart
+
+    console.print(means_chart(report))
     if args.out:
         console.print(f"report: {args.out}", highlight=False)
     if args.plots:

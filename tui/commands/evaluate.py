@@ -51,6 +51,11 @@ def run(args) -> int:
 
         results = run_evaluation(layout, settings, progress)
     print_results(results)
+    from rich.console import Console
+
+    from ._charts import fig5_chart
+
+    Console().print(fig5_chart(results))
     if args.sweep:
         print_sweep(results)
     if args.out is not None:
