@@ -245,7 +245,7 @@ class GridView(Widget):
             segs.append(Segment("┆" if c0 + cols < self.maze.cols else "│", border))
         else:
             segs = []
-        strip = Strip(Segment.apply_style(segs, base)).adjust_cell_length(width, base)
+        strip = Strip(Segment.simplify(Segment.apply_style(segs, base))).adjust_cell_length(width, base)
         self._lines[y] = strip
         return strip
 

@@ -77,6 +77,40 @@ def shown_headings(maps: int, heading: int) -> tuple[int, ...]:
     return (heading,)
 
 
+class MapSlot(Widget):
+    """One map's rectangle of a HeatmapView: it shows that part of the view's lines.
+
+    Textual re-sends a changed line of a widget from the widget's left edge,
+    so one wide widget holding four maps side by side would re-send up to
+    four maps' worth of a line when one cell changes. A slot per map keeps a
+    robot step's output to the map it moved in.
+    """
+
+    DEFAULT_CSS = """
+    MapSlot { position: absolute; }
+    """
+
+    def __init__(self, owner: "HeatmapView", index: int) -> None:
+        super().__init__(id=f"map-slot-{index}")
+        self.owner = owner
+        self.index = index
+        self.rect = Region(0, 0, 0, 0)
+        """Where the slot sits in the owner's content (set by the owner)."""
+
+    def place(self, rect: Region | None) -> None:
+        if rect is None:
+            self.display = False
+            return
+        self.rect = rect
+        self.styles.offset = (rect.x, rect.y)
+        self.styles.width, self.styles.height = rect.width, rect.height
+        self.display = True
+
+    def render_line(self, y: int) -> Strip:
+        x = self.rect.x
+        return self.owner.render_line(self.rect.y + y).crop(x, x + self.rect.width)
+
+
 class HeatmapView(Widget):
     """Per-heading confidence maps of a policy, with the robot's state marked."""
 
@@ -193,7 +227,43 @@ class HeatmapView(Widget):
             return
         self.scale, self.maps, self.per_row, self.window = new
         self._relayout()
+        self._place_slots()
         self.refresh(layout=True)
+
+    def compose(self):
+        for i in range(N_MAPS):
+            yield MapSlot(self, i)
+
+    def on_mount(self) -> None:
+        self._place_slots()
+
+    def _place_slots(self) -> None:
+        if not self.is_mounted:
+            return
+        for slot in self.query(MapSlot):
+            if slot.index < len(self._shown):
+                x, y = self._map_origin(slot.index)
+                slot.place(Region(x, y, self.map_width, self.block_height))
+            else:
+                slot.place(None)
+
+    def refresh(self, *regions: Region, repaint: bool = True, layout: bool = False, recompose: bool = False):
+        """Refresh the view; regions go to the map slots that show them."""
+        if not regions or layout or recompose:
+            for slot in self.query(MapSlot) if self.is_mounted else ():
+                slot.refresh()
+            return super().refresh(repaint=repaint, layout=layout, recompose=recompose)
+        for slot in self.query(MapSlot) if self.is_mounted else ():
+            if not slot.display:
+                continue
+            rect = slot.rect
+            parts = [r.intersection(rect).translate((-rect.x, -rect.y)) for r in regions if r.overlaps(rect)]
+            if parts:
+                slot.refresh(*parts)
+        outside = [r for r in regions if not any(r.overlaps(slot.rect) for slot in self.query(MapSlot) if slot.display)]
+        if outside:
+            super().refresh(*outside, repaint=repaint)
+        return self
 
     def watch_metric(self) -> None:
         self._recompute()
@@ -209,6 +279,7 @@ class HeatmapView(Widget):
 
     def watch_pinned(self) -> None:
         self._relayout()
+        self._place_slots()
         self.refresh()
 
     def notify_style_update(self) -> None:
@@ -223,6 +294,7 @@ class HeatmapView(Widget):
             self._shown, self.origin = shown, origin
             self._lines.clear()
             if self.is_mounted:
+                self._place_slots()
                 self.refresh()
             return
         # Repaint only the cells the robot left and entered, and the titles if its heading changed.
@@ -408,7 +480,7 @@ class HeatmapView(Widget):
                             segs.append(seg)
         elif y - blocks * block_h < LEGEND_LINES:
             segs = self._legend(y - blocks * block_h, width or self.content_size()[0])
-        strip = Strip(Segment.apply_style(segs, base)).adjust_cell_length(width, base)
+        strip = Strip(Segment.simplify(Segment.apply_style(segs, base))).adjust_cell_length(width, base)
         self._lines[y] = strip
         return strip
 
