@@ -100,7 +100,7 @@ async def test_switching_the_theme_redraws_the_maps(policy, tmp_path, monkeypatc
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(160, 50)) as pilot:
         heat = (await _ready(pilot)).heatmap
-        before = heat.render_line(1)
+        before = heat.map_line(0, 1)
         app.theme = "handover-contrast"
         await pilot.pause()
         assert app.theme == "handover-contrast"
@@ -108,7 +108,7 @@ async def test_switching_the_theme_redraws_the_maps(policy, tmp_path, monkeypatc
         wall = next(s for s, lv in enumerate(heat.levels) if lv == -2 and heat._obstacle[s // 8])
         seg = heat.cell_segment(wall)
         assert seg.style.color.triplet.hex == "#ffffff"
-        assert heat.render_line(1) is not before  # the line cache was dropped
+        assert heat.map_line(0, 1) is not before  # the line cache was dropped
 
 
 async def test_no_colour_keeps_the_glyph_shades_and_the_flag_glyph(policy, tmp_path, monkeypatch):

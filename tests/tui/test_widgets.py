@@ -57,7 +57,7 @@ async def test_heatmap_flags_the_spec_share_and_marks_the_robot(policy):
         assert np.array_equal(flagged, policy.unconfident("hucb", 0.15))
         s = app.engine.state
         region = heat.state_region(s)
-        line = heat.render_line(region.y).text
+        line = heat.text_line(region.y).text
         assert line[region.x : region.x + 2] == "◆" + "LRF"[policy.actions[s]]
         # the robot moves: the old cell loses the marker
         view = app.query_one(SupervisionView)
@@ -65,7 +65,7 @@ async def test_heatmap_flags_the_spec_share_and_marks_the_robot(policy):
             view.step()
         await pilot.pause()
         if app.engine.state != s:
-            assert heat.render_line(region.y).text[region.x] != "◆"
+            assert heat.text_line(region.y).text[region.x] != "◆"
 
 
 async def test_metric_and_fraction_change_the_map(policy):

@@ -88,7 +88,10 @@ class GridView(Widget):
         """(rows, cols) of the maze in view."""
         self.origin: tuple[int, int] = (0, 0)
         """(row, col) of the maze cell at the window's top left."""
+        self._base: Style | None = None
         self._lines: dict[int, Strip] = {}
+        self._cells: dict[tuple[int, int, int], Segment] = {}
+        """Cached segments of the cells without the robot: (row, col, row within the cell)."""
 
     # -- geometry ---------------------------------------------------------
     def configure(self, scale: tuple[int, int], window: tuple[int, int] | None = None) -> None:
@@ -100,6 +103,7 @@ class GridView(Widget):
         self.scale, self.window = tuple(scale), window
         self.origin = self._follow(self.origin, self.pose)
         self._lines.clear()
+        self._cells.clear()
         self.refresh(layout=True)
 
     @property
@@ -170,11 +174,20 @@ class GridView(Widget):
 
     def watch_mono(self) -> None:
         self._lines.clear()
+        self._cells.clear()
         self.refresh()
 
+    def _base_style(self) -> Style:
+        """The widget's own style (cached: computing it walks the DOM, and lines are drawn often)."""
+        if self._base is None:
+            self._base = self.rich_style
+        return self._base
+
     def notify_style_update(self) -> None:
+        self._base = None
         # A theme change: every cached line carries old colours.
         self._lines.clear()
+        self._cells.clear()
         super().notify_style_update()
 
     # -- drawing ----------------------------------------------------------
@@ -225,7 +238,7 @@ class GridView(Widget):
         cached = self._lines.get(y)
         if cached is not None and cached.cell_length == width:
             return cached
-        base = self.rich_style
+        base = self._base_style()
         rows, cols = self.window
         r0, c0 = self.origin
         cw, ch = self.scale
@@ -241,7 +254,17 @@ class GridView(Widget):
             r, within = divmod(y - HEADER_LINES - 1, ch)
             r += r0
             segs = [Segment("┆" if c0 > 0 else "│", border)]
-            segs.extend(self.cell_segment(r, c, cw, within, ch) for c in range(c0, c0 + cols))
+            pose = self.pose
+            robot = (pose[0], pose[1]) if pose is not None else None
+            cells = self._cells
+            for c in range(c0, c0 + cols):
+                if (r, c) == robot:
+                    segs.append(self.cell_segment(r, c, cw, within, ch))
+                    continue
+                seg = cells.get((r, c, within))
+                if seg is None:
+                    seg = cells[(r, c, within)] = self.cell_segment(r, c, cw, within, ch)
+                segs.append(seg)
             segs.append(Segment("┆" if c0 + cols < self.maze.cols else "│", border))
         else:
             segs = []

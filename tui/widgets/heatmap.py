@@ -107,8 +107,7 @@ class MapSlot(Widget):
         self.display = True
 
     def render_line(self, y: int) -> Strip:
-        x = self.rect.x
-        return self.owner.render_line(self.rect.y + y).crop(x, x + self.rect.width)
+        return self.owner.map_line(self.index, y)
 
 
 class HeatmapView(Widget):
@@ -162,7 +161,11 @@ class HeatmapView(Widget):
         self._trap = env.trap
         self._actions = tuple(int(a) for a in policy.actions)
         self._levels: tuple[int, ...] = ()
-        self._lines: dict[int, Strip] = {}
+        self._base: Style | None = None
+        self._lines: dict = {}
+        """Cached lines: (map index, line in the map) and ("legend", line)."""
+        self._cells: dict[tuple[int, int, bool], list[Segment]] = {}
+        """Cached cell segments: (state, row in the cell, robot there)."""
         self._bar_styles: dict[str, Style] = {}
         self.scale: tuple[int, int] = (2, 1)
         """(columns, rows) per map cell."""
@@ -211,11 +214,24 @@ class HeatmapView(Widget):
 
     def _relayout(self) -> None:
         self._shown, self.origin = self._layout_for(self.robot_state)
-        self._lines.clear()
+        self._forget_all()
 
     def _recompute(self) -> None:
         self._levels = confidence_levels(self.policy, self.metric, self.fraction)
+        self._forget_all()
+
+    def _forget_all(self) -> None:
         self._lines.clear()
+        self._cells.clear()
+
+    def _forget(self, region: Region) -> None:
+        """Drop the cached lines under a region (owner coordinates)."""
+        for index in range(len(self._shown)):
+            x, y0 = self._map_origin(index)
+            rect = Region(x, y0, self.map_width, self.block_height)
+            if region.overlaps(rect):
+                for y in range(max(region.y, y0), min(region.bottom, rect.bottom)):
+                    self._lines.pop((index, y - y0), None)
 
     def configure(self, scale: tuple[int, int], maps: int, per_row: int,
                   window: tuple[int, int] | None = None) -> None:
@@ -274,7 +290,7 @@ class HeatmapView(Widget):
         self.refresh()
 
     def watch_mono(self) -> None:
-        self._lines.clear()
+        self._forget_all()
         self.refresh()
 
     def watch_pinned(self) -> None:
@@ -282,8 +298,15 @@ class HeatmapView(Widget):
         self._place_slots()
         self.refresh()
 
+    def _base_style(self) -> Style:
+        """The widget's own style (cached: computing it walks the DOM, and lines are drawn often)."""
+        if self._base is None:
+            self._base = self.rich_style
+        return self._base
+
     def notify_style_update(self) -> None:
-        self._lines.clear()
+        self._base = None
+        self._forget_all()
         self._bar_styles.clear()
         super().notify_style_update()
 
@@ -292,7 +315,7 @@ class HeatmapView(Widget):
         if (shown, origin) != (self._shown, self.origin):
             # Another heading's map (or another part of a scrolling map): redraw it all.
             self._shown, self.origin = shown, origin
-            self._lines.clear()
+            self._forget_all()
             if self.is_mounted:
                 self._place_slots()
                 self.refresh()
@@ -303,8 +326,7 @@ class HeatmapView(Widget):
         if po is not None and pn is not None and po[2] != pn[2]:
             regions.extend(self._title_region(h) for h in (po[2], pn[2]) if h in self._shown)
         for region in regions:
-            for y in range(region.y, region.bottom):
-                self._lines.pop(y, None)
+            self._forget(region)
         if regions and self.is_mounted:
             self.refresh(*regions)
 
@@ -354,6 +376,14 @@ class HeatmapView(Widget):
     # -- drawing ----------------------------------------------------------
     def _style(self, name: str) -> Style:
         return self.get_component_rich_style(name, partial=True)
+
+    def _cell(self, state: int, row: int) -> list[Segment]:
+        key = (state, row, state == self.robot_state)
+        segs = self._cells.get(key)
+        if segs is None:
+            seg = self.cell_segment(state, row)
+            segs = self._cells[key] = seg if isinstance(seg, list) else [seg]
+        return segs
 
     def cell_segment(self, state: int, row: int = 0) -> Segment | list[Segment]:
         """Text and style of row `row` of one state's cell."""
@@ -441,49 +471,69 @@ class HeatmapView(Widget):
                    "◆ = robot   L/R/F = policy action", "◆ robot  L/R/F action", "◆ robot")
         return [Segment(next((t for t in options if len(t) <= width), options[-1]), plain)]
 
-    def render_line(self, y: int) -> Strip:
-        width = self.size.width
-        cached = self._lines.get(y)
-        if cached is not None and cached.cell_length == width:
+    def map_line(self, index: int, y: int) -> Strip:
+        """Line `y` of the `index`-th map shown: its title (y = 0) or a row of cells."""
+        key = (index, y)
+        cached = self._lines.get(key)
+        if cached is not None:
             return cached
-        base = self.rich_style
-        per_row = self.per_row
-        shown = self._shown
-        blocks = -(-len(shown) // per_row)
-        block_h = self.block_height
-        cw, ch = self.scale
-        r0, c0 = self.origin
-        rows, cols = self.window
-        robot_heading = self._robot_pose(self.robot_state)
-        robot_heading = robot_heading[2] if robot_heading else None
-        segs: list[Segment] = []
-        if y < blocks * block_h:
-            block, within = divmod(y, block_h)
-            for j in range(per_row):
-                index = block * per_row + j
-                if index >= len(shown):
-                    break
-                h = shown[index]
-                if j:
-                    segs.append(Segment(" " * HEAT_GAP))
-                if within == 0:
-                    name = "heatmap--title-robot" if h == robot_heading else "heatmap--title"
-                    segs.append(Segment(self._title(h)[: self.map_width].ljust(self.map_width), self._style(name)))
-                else:
-                    r, row = divmod(within - 1, ch)
-                    row_base = ((r0 + r) * self._cols) * N_MAPS + h
-                    for c in range(c0, c0 + cols):
-                        seg = self.cell_segment(row_base + c * N_MAPS, row)
-                        if isinstance(seg, list):
-                            segs.extend(seg)
-                        else:
-                            segs.append(seg)
-        elif y - blocks * block_h < LEGEND_LINES:
-            segs = self._legend(y - blocks * block_h, width or self.content_size()[0])
+        base = self._base_style()
+        width = self.map_width
+        if index >= len(self._shown) or y >= self.block_height:
+            return Strip.blank(width, base)
+        h = self._shown[index]
+        if y == 0:
+            pose = self._robot_pose(self.robot_state)
+            name = "heatmap--title-robot" if pose is not None and pose[2] == h else "heatmap--title"
+            segs = [Segment(self._title(h)[:width].ljust(width), self._style(name))]
+        else:
+            r, row = divmod(y - 1, self.scale[1])
+            r0, c0 = self.origin
+            row_base = ((r0 + r) * self._cols) * N_MAPS + h
+            segs = []
+            for c in range(c0, c0 + self.window[1]):
+                segs.extend(self._cell(row_base + c * N_MAPS, row))
         strip = Strip(Segment.simplify(Segment.apply_style(segs, base))).adjust_cell_length(width, base)
-        self._lines[y] = strip
+        self._lines[key] = strip
         return strip
+
+    def _legend_line(self, i: int, width: int) -> Strip:
+        key = ("legend", i, width)
+        cached = self._lines.get(key)
+        if cached is None:
+            base = self._base_style()
+            segs = self._legend(i, width or self.content_size()[0])
+            cached = self._lines[key] = Strip(Segment.apply_style(segs, base)).adjust_cell_length(width, base)
+        return cached
+
+    def _blocks(self) -> int:
+        return -(-len(self._shown) // self.per_row)
+
+    def text_line(self, y: int) -> Strip:
+        """Line y of the whole view, the maps side by side (tests and screenshots)."""
+        width = self.size.width or self.content_size()[0]
+        block_h = self.block_height
+        if y >= self._blocks() * block_h:
+            return self._legend_line(y - self._blocks() * block_h, width)
+        block, within = divmod(y, block_h)
+        gap = Strip.blank(HEAT_GAP, self._base_style())
+        parts = []
+        for j in range(self.per_row):
+            index = block * self.per_row + j
+            if index >= len(self._shown):
+                break
+            if j:
+                parts.append(gap)
+            parts.append(self.map_line(index, within))
+        return Strip.join(parts).adjust_cell_length(width, self._base_style())
+
+    def render_line(self, y: int) -> Strip:
+        # The maps are drawn by their slots on top; this widget draws the gaps and the legend.
+        width = self.size.width
+        if y >= self._blocks() * self.block_height:
+            return self._legend_line(y - self._blocks() * self.block_height, width)
+        return Strip.blank(width, self._base_style())
 
     def line_text(self) -> list[str]:
         """The whole map as plain text, a line a row (tests and screenshots)."""
-        return [self.render_line(y).text for y in range(self.content_size()[1])]
+        return [self.text_line(y).text for y in range(self.content_size()[1])]
