@@ -39,7 +39,7 @@ CARD_GUTTER = 1
 BORDER = 2
 """Rows (and columns) a panel's round border takes."""
 
-GRID_SCALES = ((2, 1), (3, 1), (4, 2), (5, 2), (6, 3), (8, 4))
+GRID_SCALES = ((2, 1), (3, 1), (4, 2), (5, 2), (6, 3))
 """(columns, rows) per maze cell, smallest first. Terminal cells are about twice
 as tall as wide, so (2, 1), (4, 2) and (6, 3) draw square cells."""
 HEAT_SCALES = ((2, 1), (3, 1), (4, 2), (5, 2), (6, 3))
