@@ -48,11 +48,11 @@ def legend_svg(path: Path) -> Path:
         r, g, b = (levels.index(int(hexcolour[i:i + 2], 16)) for i in (1, 3, 5))
         return 16 + 36 * r + 6 * g + b
 
-    w, h, gap = 64, 40, 6
+    w, h, gap = 72, 40, 8
     items = [("!", DARK_VARIABLES["flagged"], DARK_VARIABLES["flagged-ink"], "flagged")]
     items += [(str(i), DARK_VARIABLES[f"ramp-{i}"], DARK_VARIABLES[f"ramp-ink-{i}"], f"level {i}") for i in range(N_LEVELS)]
-    width = len(items) * (w + gap) + 2 * gap + 70
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h + 58}" '
+    width = len(items) * (w + gap) + 2 * gap + 100
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h + 74}" '
              f'font-family="monospace" font-size="12">',
              f'<rect width="100%" height="100%" fill="#121212"/>',
              f'<text x="{gap}" y="{h // 2 + 20}" fill="#e0e0e0">low</text>']
@@ -62,8 +62,9 @@ def legend_svg(path: Path) -> Path:
         parts.append(f'<text x="{x + w // 2}" y="{10 + h // 2 + 5}" fill="{ink}" text-anchor="middle" '
                      f'font-weight="bold">{glyph}</text>')
         parts.append(f'<text x="{x + w // 2}" y="{h + 26}" fill="#e0e0e0" text-anchor="middle">{label}</text>')
-        parts.append(f'<text x="{x + w // 2}" y="{h + 42}" fill="#9e9e9e" text-anchor="middle">'
-                     f'{fill} ({xterm(fill)})</text>')
+        parts.append(f'<text x="{x + w // 2}" y="{h + 42}" fill="#9e9e9e" text-anchor="middle">{fill}</text>')
+        parts.append(f'<text x="{x + w // 2}" y="{h + 58}" fill="#9e9e9e" text-anchor="middle">'
+                     f'xterm {xterm(fill)}</text>')
         x += w + gap + (gap * 2 if glyph == "!" else 0)
     parts.append(f'<text x="{x + 2}" y="{h // 2 + 20}" fill="#e0e0e0">high</text>')
     parts.append("</svg>")
