@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,11 +10,7 @@ import pytest
 from core.analysis import pilot
 from core.analysis.logs import parse_session
 from core.analysis.report import analyze_paths
-from core.sim.config import Settings
 from core.errors import InputError
-from core.sim.layout import load_layout
-from core.sim.policyfile import train_policy
-from core.resources import default_layout_path
 from core.study.session import validate_session
 from core.study.config import StudyConfig
 
@@ -23,10 +18,9 @@ CFG = StudyConfig(round_s=30.0, episodes=800)
 
 
 @pytest.fixture(scope="module")
-def policy():
+def policy(trained):
     # A short training run: a weak policy, so the robot loops, alarms and gets driven a lot.
-    s = Settings()
-    return train_policy(load_layout(default_layout_path()), 3, replace(s, train=replace(s.train, episodes=800)))
+    return trained(seed=3, episodes=800)
 
 
 @pytest.fixture(scope="module")
@@ -104,6 +98,17 @@ def test_never_overwrites(policy, logs):
     d, _ = logs
     with pytest.raises(InputError, match="already holds session SIM01"):
         pilot.run_pilot(2, policy, CFG, seed=11, sessions_dir=d)
+
+
+def test_pilot_refuses_the_same_simulated_people_at_another_id_width(tmp_path):
+    from core.analysis.pilot import run_pilot
+
+    (tmp_path / "SIM001.json").write_text("{}")  # participant 1 of an earlier 100-participant run
+    with pytest.raises(InputError, match="already holds session SIM001"):
+        run_pilot(12, policy=None, cfg=None, seed=1, sessions_dir=tmp_path)  # would write SIM01
+    (tmp_path / "SIM001.json").rename(tmp_path / "SIM013.json")  # outside 1..12: no clash, the check passes
+    with pytest.raises(AttributeError):  # ... and it goes on to use the (missing) policy
+        run_pilot(12, policy=None, cfg=None, seed=1, sessions_dir=tmp_path)
 
 
 def test_analysis_leaves_pilots_out_unless_asked(logs):
