@@ -160,35 +160,244 @@ class _CardPlayer:
         pool = unknown or open_
         return pool[int(self.rng.integers(len(pool)))]
 
-    def play(self, t: float) -> None:
+    def choose(self, t: float) -> int | None:
+        """The card to turn at round time t, or None (board cleared, waiting for the next deal)."""
         c = self.cards
         c.advance(t)
         if c.boards != self.board:  # a new deal: nothing remembered applies
             self.board, self.known, self.first = c.boards, {}, None
         if all(c.cleared):
-            return  # waiting for the next deal
+            return None  # waiting for the next deal
         for i in [i for i in self.known if c.cleared[i]]:
             del self.known[i]
         if self.first is not None and (c.cleared[self.first] or not c.face_up[self.first]):
             self.first = None
-        target = None
         if self.first is None:
             by_symbol: dict[str, list[int]] = {}
             for i, s in sorted(self.known.items()):
                 by_symbol.setdefault(s, []).append(i)
             pair = next((v for v in by_symbol.values() if len(v) >= 2), None)
-            target = pair[0] if pair else self._pick(None)
-        else:
-            want = c.cards[self.first]
-            target = next((i for i, s in sorted(self.known.items()) if s == want and i != self.first), None)
-            if target is None:
-                target = self._pick(self.first)
-        if target is None:
-            return
-        c.flip(target, t)
+            return pair[0] if pair else self._pick(None)
+        want = c.cards[self.first]
+        target = next((i for i, s in sorted(self.known.items()) if s == want and i != self.first), None)
+        return target if target is not None else self._pick(self.first)
+
+    def turned(self, target: int) -> None:
+        """After the card `target` was turned face up: remember it (or not)."""
         if self.rng.random() < self.p.memory:
-            self.known[target] = c.cards[target]
+            self.known[target] = self.cards.cards[target]
         self.first = target if self.first is None else None
+
+
+@dataclass(frozen=True)
+class Act:
+    """One input the participant gives: what a person at the keyboard would press."""
+
+    kind: str
+    """`toggle` (Space: take or hand back control), `action` (an L/R/F key) or `flip` (turn a card)."""
+    value: int = -1
+    """The action (0 L, 1 R, 2 F) of `action`, the card index of `flip`."""
+
+
+class RoundBehaviour:
+    """The participant model's decisions in one round, apart from carrying them out.
+
+    Whoever executes them (the engine-level pilot calls the engine and the
+    card game directly, the app-level pilot presses keys in the real study
+    app) runs the same loop::
+
+        b.observe(<events of engine.start(0.0)>, 0.0)
+        while not engine.finished:
+            t = b.next_time()
+            b.observe(<events of moving the clock to t>, t)
+            if engine.finished:
+                break
+            act = b.decide(t)
+            if act is not None:
+                b.executed(<engine events the act caused>, t)
+        exp = b.finish()
+
+    so the same seeded Generator gives the same draws in the same order and
+    the same inputs at the same round times, whichever executes them. The
+    behaviour reads only what the participant sees (the robot's state,
+    alarm and trap; the cards face up) and the policy's tables the model
+    drives with.
+    """
+
+    def __init__(self, engine, cards, condition: str, p: Participant, accurate: np.ndarray, optimal: np.ndarray,
+                 rng: np.random.Generator, duration_s: float) -> None:
+        self.engine = engine
+        self.cards = cards
+        self.condition = condition
+        self.p = p
+        self.accurate = accurate
+        self.optimal = optimal
+        self.rng = rng
+        self.jit = _Jitter(rng)
+        self.player = _CardPlayer(cards, p, rng)
+        self.exp = Experience(duration_s=duration_s)
+        share = p.attention if condition == "human" else p.attention * p.reliance
+        self.share = min(max(share, 1e-3), 1 - 1e-3)
+        self.cycle = 2.0 / p.switch_rate_hz
+        self.focus = "cards"
+        """Where the participant looks: `cards` or `robot`."""
+        self.focus_since = 0.0
+        self.mode = "idle"
+        """idle | answer (an alarm) | take (about to press Space) | drive (holding control)."""
+        self.t_switch = self._dwell(False)
+        self.t_flip = self.jit(p.flip_interval_s)
+        self.t_act: float | None = None
+        self.seen: deque[int] = deque(maxlen=p.loop_window)
+        self.drive_start = 0.0
+        self.drive_actions = 0
+        self._then: str | None = None
+        self._target = -1
+
+    # ---- the participant's own state ------------------------------------
+
+    def _dwell(self, on_robot: bool) -> float:
+        return float(self.rng.exponential(self.cycle * (self.share if on_robot else 1 - self.share)))
+
+    def _set_focus(self, new: str, t: float) -> None:
+        if new == self.focus:
+            return
+        if self.focus == "robot":
+            self.exp.robot_panel_s += t - self.focus_since
+            self.player.distracted()
+        self.focus, self.focus_since = new, t
+        if new == "robot":
+            self.seen.clear()
+            self.seen.append(self.engine.state)
+
+    def _back_to_cards(self, t: float) -> None:
+        self.exp.driving_s += t - self.drive_start
+        self.mode, self.t_act = "idle", None
+        self._set_focus("cards", t)
+        self.t_flip = t + self.jit(self.p.flip_interval_s)
+        self.t_switch = t + self._dwell(False)
+
+    def _key_for(self, state: int) -> int:
+        a = int(self.optimal[state])
+        if self.rng.random() < self.p.error_rate:
+            a = (a + 1 + int(self.rng.integers(2))) % 3
+        return a
+
+    # ---- the loop -------------------------------------------------------
+
+    def observe(self, events: list[dict], t: float) -> None:
+        """The engine's events up to round time t, as the participant notices them."""
+        p, exp = self.p, self.exp
+        for ev in events:
+            kind = ev["type"]
+            if kind == "alarm" and self.mode == "idle":
+                exp.interruptions += 1
+                delay = p.key_interval_s if self.focus == "robot" else p.reaction_s
+                self._set_focus("robot", t)
+                self.mode, self.t_act, self.drive_start = "answer", ev["t"] + self.jit(delay), ev["t"]
+            elif kind == "trap":
+                exp.traps += 1
+            elif kind == "spawn":
+                self.seen.clear()
+                self.seen.append(ev["state"])
+            elif (kind == "robot_action" and self.focus == "robot" and self.mode == "idle"
+                  and self.condition == "human"):
+                s2 = ev["state_to"]
+                if s2 in self.seen:
+                    exp.noticed += 1
+                    self.mode, self.t_act = "take", ev["t"] + self.jit(p.reaction_s)
+                self.seen.append(s2)
+
+    def next_time(self) -> float:
+        """Round time of the next moment anything is due (a robot tick, a glance, a key, the end)."""
+        engine = self.engine
+        due = [self.exp.duration_s, engine.next_tick_t]
+        if engine.stuck_until is not None:
+            due.append(engine.stuck_until)
+        if self.mode == "idle":
+            due.append(self.t_switch)
+            if self.focus == "cards":
+                due.append(self.t_flip)
+        if self.t_act is not None:
+            due.append(self.t_act)
+        return max(min(due), engine.t)
+
+    def decide(self, t: float) -> Act | None:
+        """What the participant does at round time t (the clock stands at t); None: nothing to press."""
+        engine, p = self.engine, self.p
+        self._then = None
+        if self.t_act is not None and self.t_act <= t + EPS:
+            if self.mode == "answer":
+                if not engine.alarm_active:
+                    self._back_to_cards(t)
+                    return None
+                self._then = "answered"
+                return Act("action", self._key_for(engine.state))
+            if self.mode == "take":
+                self._then = "took"
+                return Act("toggle")
+            if self.mode == "drive":
+                if engine.stuck:
+                    self.t_act = engine.stuck_until + self.jit(p.reaction_s)
+                    return None
+                if self.accurate[engine.state] or self.drive_actions >= MAX_DRIVE_ACTIONS:
+                    self._then = "handed_back"
+                    return Act("toggle")
+                self._then = "drove"
+                return Act("action", self._key_for(engine.state))
+            return None
+        if self.mode == "idle" and self.t_switch <= t + EPS:
+            if self.focus == "cards":
+                self._set_focus("robot", t)
+                self.t_switch = t + self._dwell(True)
+            else:
+                self._set_focus("cards", t)
+                self.t_switch = t + self._dwell(False)
+                self.t_flip = t + self.jit(p.flip_interval_s)
+            return None
+        if self.mode == "idle" and self.focus == "cards" and self.t_flip <= t + EPS:
+            target = self.player.choose(t)
+            if target is None:
+                self.t_flip = t + self.jit(p.flip_interval_s)
+                return None
+            self._then, self._target = "flipped", target
+            return Act("flip", target)
+        return None
+
+    def executed(self, events: list[dict], t: float) -> None:
+        """The act `decide` returned was carried out at t; `events` are the engine events it caused."""
+        then, p = self._then, self.p
+        self._then = None
+        if then == "flipped":
+            self.player.turned(self._target)
+            self.t_flip = t + self.jit(p.flip_interval_s)
+            return
+        self.observe(events, t)
+        if then == "answered":
+            if self.engine.alarm_active:
+                self.t_act = t + self.jit(p.key_interval_s)
+            else:
+                self._back_to_cards(t)
+        elif then == "took":
+            self.exp.interruptions += 1
+            self.mode, self.t_act, self.drive_start, self.drive_actions = "drive", t + self.jit(p.key_interval_s), t, 0
+        elif then == "handed_back":
+            self._back_to_cards(t)
+        elif then == "drove":
+            self.drive_actions += 1
+            self.t_act = t + self.jit(p.key_interval_s)
+
+    def finish(self) -> Experience:
+        """The round is over: what it felt like."""
+        engine, exp = self.engine, self.exp
+        self.cards.advance(engine.t)
+        end_t = engine.t
+        if self.focus == "robot":
+            exp.robot_panel_s += end_t - self.focus_since
+        if self.mode in ("answer", "drive", "take"):
+            exp.driving_s += end_t - self.drive_start
+        exp.targets_found = engine.stats.targets_found
+        exp.matches = self.cards.matches
+        return exp
 
 
 def simulate_round(
@@ -202,135 +411,24 @@ def simulate_round(
     duration_s: float,
 ) -> Experience:
     """Start and play one round to its end; the engine and the card game log their own events."""
-    jit = _Jitter(rng)
-    player = _CardPlayer(cards, p, rng)
-    exp = Experience(duration_s=duration_s)
-    share = p.attention if condition == "human" else p.attention * p.reliance
-    share = min(max(share, 1e-3), 1 - 1e-3)
-    cycle = 2.0 / p.switch_rate_hz
-
-    def dwell(on_robot: bool) -> float:
-        return float(rng.exponential(cycle * (share if on_robot else 1 - share)))
-
-    focus = "cards"
-    focus_since = 0.0
-    mode = "idle"  # idle | answer | take | drive
-    t_switch = dwell(False)
-    t_flip = jit(p.flip_interval_s)
-    t_act: float | None = None
-    seen: deque[int] = deque(maxlen=p.loop_window)
-    drive_start = 0.0
-    drive_actions = 0
-
-    def set_focus(new: str, t: float) -> None:
-        nonlocal focus, focus_since
-        if new == focus:
-            return
-        if focus == "robot":
-            exp.robot_panel_s += t - focus_since
-            player.distracted()
-        focus, focus_since = new, t
-        if new == "robot":
-            seen.clear()
-            seen.append(engine.state)
-
-    def back_to_cards(t: float) -> None:
-        nonlocal mode, t_act, t_flip, t_switch
-        exp.driving_s += t - drive_start
-        mode, t_act = "idle", None
-        set_focus("cards", t)
-        t_flip = t + jit(p.flip_interval_s)
-        t_switch = t + dwell(False)
-
-    def key_for(state: int) -> int:
-        a = int(optimal[state])
-        if rng.random() < p.error_rate:
-            a = (a + 1 + int(rng.integers(2))) % 3
-        return a
-
-    def handle(events: list[dict], t: float) -> None:
-        nonlocal mode, t_act, drive_start
-        for ev in events:
-            kind = ev["type"]
-            if kind == "alarm" and mode == "idle":
-                exp.interruptions += 1
-                delay = p.key_interval_s if focus == "robot" else p.reaction_s
-                set_focus("robot", t)
-                mode, t_act, drive_start = "answer", ev["t"] + jit(delay), ev["t"]
-            elif kind == "trap":
-                exp.traps += 1
-            elif kind == "spawn":
-                seen.clear()
-                seen.append(ev["state"])
-            elif kind == "robot_action" and focus == "robot" and mode == "idle" and condition == "human":
-                s2 = ev["state_to"]
-                if s2 in seen:
-                    exp.noticed += 1
-                    mode, t_act = "take", ev["t"] + jit(p.reaction_s)
-                seen.append(s2)
-
-    handle(engine.start(0.0), 0.0)  # the first spawn may already call for help
-    end = duration_s
+    b = RoundBehaviour(engine, cards, condition, p, accurate, optimal, rng, duration_s)
+    b.observe(engine.start(0.0), 0.0)  # the first spawn may already call for help
     while not engine.finished:
-        due = [end, engine.next_tick_t]
-        if engine.stuck_until is not None:
-            due.append(engine.stuck_until)
-        if mode == "idle":
-            due.append(t_switch)
-            if focus == "cards":
-                due.append(t_flip)
-        if t_act is not None:
-            due.append(t_act)
-        t = max(min(due), engine.t)
-        handle(engine.advance(t), t)
+        t = b.next_time()
+        b.observe(engine.advance(t), t)
         if engine.finished:
             break
-        if t_act is not None and t_act <= t + EPS:
-            if mode == "answer":
-                if not engine.alarm_active:
-                    back_to_cards(t)
-                else:
-                    handle(engine.human_action(key_for(engine.state), t), t)
-                    if engine.alarm_active:
-                        t_act = t + jit(p.key_interval_s)
-                    else:
-                        back_to_cards(t)
-            elif mode == "take":
-                handle(engine.human_toggle(t), t)
-                exp.interruptions += 1
-                mode, t_act, drive_start, drive_actions = "drive", t + jit(p.key_interval_s), t, 0
-            elif mode == "drive":
-                if engine.stuck:
-                    t_act = engine.stuck_until + jit(p.reaction_s)
-                elif accurate[engine.state] or drive_actions >= MAX_DRIVE_ACTIONS:
-                    handle(engine.human_toggle(t), t)
-                    back_to_cards(t)
-                else:
-                    handle(engine.human_action(key_for(engine.state), t), t)
-                    drive_actions += 1
-                    t_act = t + jit(p.key_interval_s)
+        act = b.decide(t)
+        if act is None:
             continue
-        if mode == "idle" and t_switch <= t + EPS:
-            if focus == "cards":
-                set_focus("robot", t)
-                t_switch = t + dwell(True)
-            else:
-                set_focus("cards", t)
-                t_switch = t + dwell(False)
-                t_flip = t + jit(p.flip_interval_s)
-            continue
-        if mode == "idle" and focus == "cards" and t_flip <= t + EPS:
-            player.play(t)
-            t_flip = t + jit(p.flip_interval_s)
-    cards.advance(engine.t)
-    end_t = engine.t
-    if focus == "robot":
-        exp.robot_panel_s += end_t - focus_since
-    if mode in ("answer", "drive", "take"):
-        exp.driving_s += end_t - drive_start
-    exp.targets_found = engine.stats.targets_found
-    exp.matches = cards.matches
-    return exp
+        if act.kind == "flip":
+            cards.flip(act.value, t)
+            b.executed([], t)
+        elif act.kind == "toggle":
+            b.executed(engine.human_toggle(t), t)
+        else:
+            b.executed(engine.human_action(act.value, t), t)
+    return b.finish()
 
 
 # ---- surveys ------------------------------------------------------------
