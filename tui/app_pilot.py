@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import asyncio
 import re
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -591,8 +590,40 @@ def run_app_pilot(n: int, policy: Any, cfg: Any, seed: int, sessions_dir: str | 
     return out
 
 
-def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
-    """(fn(), seconds it took)."""
-    t0 = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t0
+CARD_EVENTS = ("card_", "board_")
+"""Event types of the card game (the rest are the round engine's)."""
+APP_MARKS = ("driver", "size")
+"""Keys of the `synthetic` block only the app-level pilot writes."""
+
+
+def differences(app_record: dict, engine_record: dict) -> list[str]:
+    """Where an app-level pilot record and the engine-level one of the same participant and seed differ.
+
+    Empty when they agree: every field of every round (counts, latencies, surveys), the final survey,
+    the stamps and the synthetic block (but the app's `driver` and `size`); the robot's events and
+    the card game's events each in the same order. Only how the two streams interleave may differ (the
+    app moves the cards with its clock at every tick, the engine-level pilot when the participant
+    next looks at them).
+    """
+    out = []
+    a = {k: v for k, v in app_record.items() if k not in ("rounds", "synthetic")}
+    e = {k: v for k, v in engine_record.items() if k not in ("rounds", "synthetic")}
+    out += [f"{k}: {a.get(k)!r} vs {e.get(k)!r}" for k in sorted(set(a) | set(e)) if a.get(k) != e.get(k)]
+    sa = {k: v for k, v in (app_record.get("synthetic") or {}).items() if k not in APP_MARKS}
+    se = engine_record.get("synthetic") or {}
+    out += [f"synthetic.{k} differs" for k in sorted(set(sa) | set(se)) if sa.get(k) != se.get(k)]
+    ra, re_ = app_record.get("rounds", []), engine_record.get("rounds", [])
+    if len(ra) != len(re_):
+        out.append(f"{len(ra)} rounds vs {len(re_)}")
+    for x, y in zip(ra, re_):
+        where = f"round {int(x.get('index', -1)) + 1} ({x.get('condition')})"
+        for k in sorted(set(x) | set(y)):
+            if k != "events" and x.get(k) != y.get(k):
+                out.append(f"{where}: {k} {x.get(k)!r} vs {y.get(k)!r}")
+        for name, card in (("robot events", False), ("card events", True)):
+            ex = [v for v in x.get("events", []) if v["type"].startswith(CARD_EVENTS) == card]
+            ey = [v for v in y.get("events", []) if v["type"].startswith(CARD_EVENTS) == card]
+            if ex != ey:
+                first = next((i for i, (p, q) in enumerate(zip(ex, ey)) if p != q), min(len(ex), len(ey)))
+                out.append(f"{where}: {name} differ from number {first + 1} ({len(ex)} vs {len(ey)})")
+    return out

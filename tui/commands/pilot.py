@@ -19,7 +19,34 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the participants and their rounds (default 0); the "
                    "policy and environment come from the config's seed")
     p.add_argument("--sessions-dir", required=True, metavar="DIR", help="folder for the session logs (created; existing sessions are never overwritten)")
+    p.add_argument("--app", action="store_true", help="run each participant through the real study app (Textual's "
+                   "headless harness), pressing the keys a person would; the same outcomes as without --app")
+    p.add_argument("--size", metavar="WxH", help="terminal size of the headless app with --app (default 80x24)")
     p.set_defaults(run=run)
+
+
+def simulate(args, policy, cfg, progress):
+    """The engine-level pilot, or with --app the same participants through the real app."""
+    from core.analysis.pilot import run_pilot
+
+    if not args.app:
+        return run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,
+                         progress=progress)
+    from ..app_pilot import DEFAULT_SIZE, parse_size, run_app_pilot
+
+    size = parse_size(args.size) if args.size else DEFAULT_SIZE
+    return run_app_pilot(args.participants, policy, cfg, args.seed, args.sessions_dir, size, progress=progress)
+
+
+def check_app_options(args) -> None:
+    from core.errors import InputError
+
+    if args.size and not args.app:
+        raise InputError("--size", "is the terminal size of --app; add --app or drop --size")
+    if args.app:
+        from ..app_pilot import parse_size
+
+        parse_size(args.size or "80x24")
 
 
 def run(args) -> int:
@@ -27,7 +54,6 @@ def run(args) -> int:
     import time
 
     from core.errors import InputError
-    from core.analysis.pilot import run_pilot
     from core.study.policy import study_policy
     from core.resources import studies_dir
     from core.study.config import StudyConfig, apply_study_overrides, load_study_config
@@ -42,16 +68,22 @@ def run(args) -> int:
         shipped = studies_dir() / "paper.yaml"
         cfg = load_study_config(shipped) if shipped.exists() else StudyConfig()
     cfg = apply_study_overrides(cfg, args.set)
+    check_app_options(args)
 
     t0 = time.perf_counter()
     with progress_bar("training the policy", sys.stderr.isatty()) as trained:
         policy = study_policy(cfg, progress=trained, source=args.config)
     t1 = time.perf_counter()
     with progress_bar("simulating participants", sys.stderr.isatty()) as done:
-        results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,
-                            progress=done)
+        results = simulate(args, policy, cfg, done)
     t2 = time.perf_counter()
-    print(f"wrote {len(results)} pilot sessions to {args.sessions_dir} "
+    how = ""
+    if args.app:
+        from ..app_pilot import parse_size
+
+        w, h = parse_size(args.size or "80x24")
+        how = f" through the study app at {w}x{h}"
+    print(f"wrote {len(results)} pilot sessions{how} to {args.sessions_dir} "
           f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
           f"participants {t2 - t1:.1f} s)")
     print(f"next: handover analyze {args.sessions_dir} --include-pilot")
