@@ -19,6 +19,9 @@ def register(sub) -> None:
         "Ctrl+Q twice within 2 s (it stays resumable)",
     )
     p.add_argument("--participant", metavar="ID", help="participant id, e.g. P07 (letters, digits, _ and -)")
+    p.add_argument("--check", action="store_true",
+                   help="pre-flight check, no participant needed: config, policy, flagged states, expected alarms, "
+                   "screen size, sessions folder, one simulated participant through the app; exit 2 on a problem")
     p.add_argument("--config", metavar="FILE", help="study config YAML (default: the shipped studies/paper.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one study setting, e.g. --set round_s=60 (repeatable)")
@@ -43,6 +46,18 @@ def parse_order(text: str) -> list[str]:
     if sorted(order) != sorted(CONDITIONS):
         raise InputError("--order", f"expected robot,human or human,robot, got {text!r}")
     return order
+
+
+def check(args) -> int:
+    """`--check`: the pre-flight check (tui/commands/study_check.py)."""
+    from core.errors import InputError
+
+    for flag, given in (("--resume", args.resume), ("--pilot", args.pilot), ("--order", args.order)):
+        if given:
+            raise InputError(flag, "--check runs no session; drop this option")
+    from .study_check import run_check
+
+    return run_check(args)
 
 
 def build_app(args, **app_options):
@@ -119,6 +134,8 @@ def build_app(args, **app_options):
 
 
 def run(args) -> int:
+    if args.check:
+        return check(args)
     import sys
 
     from ..study_app import resume_hint

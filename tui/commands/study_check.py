@@ -1,0 +1,298 @@
+"""`handover study --check`: what a participant will meet, checked before they arrive.
+
+One line per item, `ok` or `problem`: the config, its layout, the policy
+(trained or from the cache) and its accuracy, the states it flags, the
+alarms to expect in a robot-initiated round (simulated rounds of the round
+engine with the pilot's participant model), the terminal size the study
+needs, the sessions folder, and last one simulated participant through the
+real app, headless, into a temporary folder. Exit 2 if any item is a
+problem, 0 otherwise. It writes nothing into the sessions folder.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable
+
+ALARM_ROUNDS = 20
+"""Simulated robot-initiated rounds behind the expected alarms."""
+ALARM_SEED = 0
+"""Seed of the simulated participants of those rounds (`handover pilot --seed`)."""
+APP_ROUND_S = 10.0
+"""Round length of the check's app participant (shorter than a real round: the check is about screens and keys)."""
+MIN_FREE_BYTES = 100 << 20
+"""Free disk space below which the sessions folder is a problem."""
+TESTED_SIZE = (80, 24)
+"""Every screen of the study is tested from this terminal size up."""
+
+
+@dataclass(frozen=True)
+class Item:
+    """One line of the check."""
+
+    name: str
+    """What was checked (config, layout, policy, ...)."""
+    ok: bool
+    """False: a problem to fix before the participant arrives."""
+    text: str
+    """What was found, on one line."""
+
+
+def _line(item: Item) -> str:
+    return f"{'ok' if item.ok else 'problem':<8} {item.name:<9} {' '.join(item.text.split())}"
+
+
+def _seconds(s: float) -> str:
+    return f"{s:.1f} s"
+
+
+def config_item(args) -> tuple[Item, Any, Path]:
+    from core.errors import InputError
+    from core.resources import studies_dir
+    from core.study.config import apply_study_overrides, load_study_config
+
+    path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
+    shown_path = str(path) if args.config else "the shipped studies/paper.yaml"
+    try:
+        cfg = apply_study_overrides(load_study_config(path), args.overrides)
+    except InputError as exc:
+        return Item("config", False, str(exc)), None, path
+    rule = (f"threshold {cfg.handover_threshold:g}" if cfg.handover_threshold is not None
+            else f"fraction {cfg.handover_fraction:g}")
+    sets = f" with --set {', '.join(args.overrides)}" if args.overrides else ""
+    practice = "untimed practice" if cfg.practice_s <= 0 else f"practice {cfg.practice_s:g} s"
+    text = (f"{shown_path}{sets}: two rounds of {cfg.round_s:g} s, {practice}, robot {cfg.action_rate_hz:g} actions/s, "
+            f"metric {cfg.metric} ({rule}), {cfg.card_pairs} card pairs, layout {cfg.layout}, seed {cfg.seed}, "
+            f"{cfg.episodes:,} episodes, order {cfg.order}")
+    return Item("config", True, text), cfg, path
+
+
+def layout_item(cfg, config_path: Path) -> tuple[Item, Any]:
+    from core.errors import InputError
+    from core.sim.layout import load_named_layout
+
+    try:
+        layout = load_named_layout(cfg.layout, source=config_path)
+    except InputError as exc:
+        return Item("layout", False, str(exc)), None
+    return Item("layout", True, f"{layout.name}: {layout.rows}x{layout.cols} maze"), layout
+
+
+def policy_item(cfg, layout) -> tuple[Item, Any]:
+    from core.errors import InputError
+    from core.study.policy import study_policy
+
+    from ._common import progress_bar
+
+    trained = [False]
+    t0 = time.perf_counter()
+    try:
+        with progress_bar("training the policy", sys.stderr.isatty()) as bar:
+            def progress(done: int, total: int) -> None:
+                trained[0] = True
+                bar(done, total)
+
+            policy = study_policy(cfg, progress, layout=layout)
+    except InputError as exc:
+        return Item("policy", False, str(exc)), None
+    took = time.perf_counter() - t0
+    how = (f"loaded from {cfg.policy}" if cfg.policy else
+           f"trained ({policy.episodes:,} episodes) and cached" if trained[0] else "loaded from the cache")
+    text = (f"{how} in {_seconds(took)}: accuracy {policy.accuracy:.1%} of {int(policy.evaluable.sum())} evaluable "
+            f"states, sha256 {policy.sha256[:12]}")
+    return Item("policy", True, text), policy
+
+
+def flagged_item(cfg, policy) -> Item:
+    from core.study.controllers import make_controller
+
+    controller = make_controller("robot", policy=policy, **cfg.controller_params("robot"))
+    flagged = int(controller.unconfident.sum())
+    evaluable = int(policy.evaluable.sum())
+    rule = (f"threshold {cfg.handover_threshold:g}" if cfg.handover_threshold is not None
+            else f"fraction {cfg.handover_fraction:g}")
+    text = (f"{flagged} of {evaluable} evaluable states ({flagged / max(evaluable, 1):.1%}) flagged under "
+            f"{cfg.metric}, {rule}: the robot-initiated round alarms there")
+    if flagged == 0:
+        return Item("flagged", False, text + "; with none, the robot-initiated round never asks for help")
+    return Item("flagged", True, text)
+
+
+def alarms_item(cfg, policy) -> Item:
+    """Alarms per robot-initiated round over simulated rounds (engine-level pilot participants)."""
+    import numpy as np
+
+    from core.analysis.pilot import run_pilot
+
+    t0 = time.perf_counter()
+    # Participants 1, 3, 5, ... play robot-initiated first, 2, 4, ... second: n participants, n robot rounds.
+    results = run_pilot(ALARM_ROUNDS, policy, cfg, seed=ALARM_SEED, sessions_dir=None)
+    took = time.perf_counter() - t0
+    robot = [r for res in results for r in res.record["rounds"] if r["condition"] == "robot"]
+    alarms = np.array([r["alarms"] for r in robot], dtype=float)
+    latencies = [x for r in robot for x in r["response_latency_s"]]
+    per_min = alarms.mean() / (cfg.round_s / 60.0)
+    answer = f", answered after {np.median(latencies):.1f} s (median)" if latencies else ""
+    text = (f"{alarms.mean():.1f} per robot-initiated round of {cfg.round_s:g} s ({per_min:.1f} a minute; "
+            f"range {alarms.min():.0f}-{alarms.max():.0f}){answer}, from {len(robot)} simulated rounds of the "
+            f"round engine with the pilot's participant model (seed {ALARM_SEED}; {_seconds(took)})")
+    if alarms.max() == 0:
+        return Item("alarms", False, "none in " + text.split(", from ", 1)[1]
+                    + ": the robot-initiated round would not differ from the robot alone")
+    return Item("alarms", True, text)
+
+
+def terminal_size() -> tuple[int, int] | None:
+    """(columns, lines) of the terminal on stdout, None when there is none."""
+    try:
+        if not sys.stdout.isatty():
+            return None
+        size = os.get_terminal_size(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        return None
+    return size.columns, size.lines
+
+
+def screen_item(cfg, layout) -> Item:
+    from core.study.cards import grid_shape
+    from tui.widgets.sizing import minimum_size
+    from tui.widgets.supervision import STATUS_LINES
+
+    w, h = minimum_size((layout.rows, layout.cols), grid_shape(2 * cfg.card_pairs), show_heatmap=True)
+    need = TESTED_SIZE
+    text = (f"needs {need[0]}x{need[1]} or more (every screen of the study is tested from there; the round's "
+            f"panels alone fit from {w}x{h + STATUS_LINES}, layout planner)")
+    have = terminal_size()
+    if have is None:
+        return Item("screen", True, text + "; no terminal here to measure")
+    fits = have[0] >= need[0] and have[1] >= need[1]
+    text += f"; this terminal is {have[0]}x{have[1]}: {'fits' if fits else 'too small'}"
+    return Item("screen", fits, text)
+
+
+def _gigabytes(n: int) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.0f} MB"
+
+
+def sessions_item(folder: Path) -> Item:
+    from core.errors import InputError
+
+    if folder.exists() and not folder.is_dir():
+        return Item("sessions", False, f"{folder}: is a file, not a folder")
+    existing = folder
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        return Item("sessions", False, f"{folder}: {existing} is a file, so the folder cannot be created")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        what = "cannot write into it" if existing == folder else f"cannot create it (no write permission in {existing})"
+        return Item("sessions", False, f"{folder}: {what}")
+    free = shutil.disk_usage(existing).free
+    space = f"{_gigabytes(free)} free"
+    if not folder.exists():
+        text = f"{folder}: does not exist yet (handover study creates it), {space}"
+        return Item("sessions", free >= MIN_FREE_BYTES, text + ("" if free >= MIN_FREE_BYTES else "; too little"))
+    from core.analysis.roster import build_roster
+
+    try:
+        roster = build_roster(folder, include_pilot=True)
+    except InputError as exc:
+        return Item("sessions", False, str(exc))
+    counts: dict[str, int] = {}
+    for e in roster.entries:
+        counts[e.status] = counts.get(e.status, 0) + 1
+    n = len(roster.entries)
+    held = f"{n} session{'' if n == 1 else 's'}"
+    if n:
+        pilots = sum(bool(e.pilot) for e in roster.entries)
+        held += " (" + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+        held += f"; {pilots} of them pilot)" if pilots else ")"
+    running = [e for e in roster.entries if e.status == "running"]
+    run_text = ("; " + ", ".join(f"{e.participant} {e.detail}" for e in running)) if running else "; none running now"
+    broken = f"; {len(roster.problems)} file(s) with a problem (handover sessions lists them)" if roster.problems else ""
+    text = f"{folder}: writable, {space}, holds {held}{run_text}{broken}"
+    if free < MIN_FREE_BYTES:
+        return Item("sessions", False, text + f"; less than {_gigabytes(MIN_FREE_BYTES)} free")
+    return Item("sessions", True, text)
+
+
+def participant_item(participant: str, cfg, folder: Path) -> Item:
+    """--participant with --check: the id is usable and free, and the order it plays."""
+    from core.errors import InputError
+    from core.study.config import check_participant, condition_order
+    from core.study.session import check_new_session
+
+    try:
+        check_participant(participant)
+        order = condition_order(participant, cfg.order)
+        if folder.is_dir():
+            check_new_session(folder, participant)
+    except InputError as exc:
+        return Item("participant", False, str(exc))
+    return Item("participant", True, f"{participant}: no session yet; plays {order[0]}-initiated first")
+
+
+def app_item(cfg, policy) -> Item:
+    """One simulated participant through the real app, headless, into a temporary folder."""
+    import tempfile
+
+    from core.errors import InputError
+    from core.study.session import load_session, validate_session
+    from tui.app_pilot import run_app_participant
+
+    short = replace(cfg, round_s=min(float(cfg.round_s), APP_ROUND_S))
+    w, h = TESTED_SIZE
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="handover-check-") as tmp:
+        try:
+            result = run_app_participant(1, 1, policy, short, ALARM_SEED, tmp, TESTED_SIZE)
+            validate_session(load_session(result.path), result.path)
+            size = sum(p.stat().st_size for p in Path(tmp).iterdir())
+        except InputError as exc:
+            return Item("app", False, f"one simulated participant at {w}x{h}: {exc}")
+    took = time.perf_counter() - t0
+    return Item("app", True, f"one simulated participant through the real app at {w}x{h}, headless, rounds of "
+                f"{short.round_s:g} s: every screen drawn, every key had its effect, its log is valid "
+                f"({size / 1e3:.0f} kB; {_seconds(took)}; written to a temporary folder, now removed)")
+
+
+def run_check(args, out: Callable[[str], None] = print) -> int:
+    """Print the items one by one; 2 if any is a problem."""
+    items: list[Item] = []
+
+    def report(item: Item) -> None:
+        items.append(item)
+        out(_line(item))
+
+    config_line, cfg, path = config_item(args)
+    report(config_line)
+    layout = policy = None
+    if cfg is not None:
+        layout_line, layout = layout_item(cfg, path)
+        report(layout_line)
+        if layout is not None:
+            policy_line, policy = policy_item(cfg, layout)
+            report(policy_line)
+            if policy is not None:
+                report(flagged_item(cfg, policy))
+                report(alarms_item(cfg, policy))
+            report(screen_item(cfg, layout))
+    report(sessions_item(Path(args.sessions_dir)))
+    if cfg is not None and getattr(args, "participant", None):
+        report(participant_item(args.participant, cfg, Path(args.sessions_dir)))
+    if cfg is not None and layout is not None and policy is not None:
+        report(app_item(cfg, policy))
+    problems = [i.name for i in items if not i.ok]
+    if problems:
+        out(f"{len(problems)} problem{'' if len(problems) == 1 else 's'} ({', '.join(problems)}): "
+            "fix before the participant arrives")
+        return 2
+    out("ready: no problem found")
+    return 0
