@@ -83,6 +83,8 @@ class AppPilotError(InputError):
         self.participant = participant
         self.screen = screen
         self.key = key
+        self.detail = message
+        """What went wrong, without the participant, screen and key."""
         where = f"{screen}: key {KEY_NAMES.get(key, key)!r}" if key else screen
         super().__init__(participant, f"{where}: {message}")
 
@@ -581,10 +583,20 @@ def run_app_pilot(n: int, policy: Any, cfg: Any, seed: int, sessions_dir: str | 
                   size: tuple[int, int] = DEFAULT_SIZE,
                   progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
     """n participants through the real app, one after the other."""
+    from core.study.session import session_paths
+
     check_pilot_folder(n, sessions_dir)
     out = []
     for k in range(1, n + 1):
-        out.append(run_app_participant(k, n, policy, cfg, seed, sessions_dir, size))
+        try:
+            out.append(run_app_participant(k, n, policy, cfg, seed, sessions_dir, size))
+        except AppPilotError as exc:
+            journal = session_paths(sessions_dir, exc.participant)[0]
+            if not journal.exists():
+                raise
+            # The unfinished log shows what the participant met up to the failure.
+            raise AppPilotError(exc.participant, exc.screen, exc.key, f"{exc.detail}; the unfinished log stays in "
+                                f"{journal}, run again into another --sessions-dir") from None
         if progress is not None:
             progress(k, n)
     return out

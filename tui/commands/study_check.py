@@ -216,6 +216,10 @@ def sessions_item(folder: Path) -> Item:
         held += f"; {pilots} of them pilot)" if pilots else ")"
     running = [e for e in roster.entries if e.status == "running"]
     run_text = ("; " + ", ".join(f"{e.participant} {e.detail}" for e in running)) if running else "; none running now"
+    maybe = [e.participant for e in roster.entries if e.recent_without_lock]
+    if maybe:
+        run_text += (f" (but {', '.join(maybe)} was written minutes ago without a lock: a study of a version "
+                     "without session locks may still be running it)")
     broken = f"; {len(roster.problems)} file(s) with a problem (handover sessions lists them)" if roster.problems else ""
     text = f"{folder}: writable, {space}, holds {held}{run_text}{broken}"
     if free < MIN_FREE_BYTES:
