@@ -429,9 +429,18 @@ class ParticipantDriver:
             if game.flips != flips:
                 raise self.fail("enter", f"turned a card, but card {target + 1} was face up already")
             return
-        await self.press("enter", lambda: game.flips == flips + 1 and (
-            board.card(target).has_class("-up") or board.card(target).has_class("-cleared")),
-            f"card {target + 1} to turn face up")
+        logged = len(game.events)
+
+        def turned() -> bool:
+            # The game turned this card (a zero flip-back delay may turn a mismatch back at once), and the
+            # board shows the card as the game has it now.
+            card = board.card(target)
+            return (game.flips == flips + 1
+                    and any(e["type"] == "card_flip" and e["index"] == target for e in game.events[logged:])
+                    and card.has_class("-up") == game.face_up[target]
+                    and card.has_class("-cleared") == game.cleared[target])
+
+        await self.press("enter", turned, f"card {target + 1} to turn face up")
 
     # ---- forms -----------------------------------------------------------
 
