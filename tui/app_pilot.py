@@ -167,6 +167,10 @@ class ParticipantDriver:
         self.app.animation_level = "none"
         self.pilot = None
         self.screen_name = "start screen"
+        self.round_index = 0
+        """The round being played (or last played)."""
+        self.last_key: str | None = None
+        """The key pressed last."""
         self.presses = 0
         """Keys pressed so far."""
         self.ignored_flips = 0
@@ -175,7 +179,37 @@ class ParticipantDriver:
     # ---- failing -----------------------------------------------------
 
     def fail(self, key: str | None, message: str) -> AppPilotError:
-        return AppPilotError(self.pid, f"{self.screen_name} at {self.size[0]}x{self.size[1]}", key, message)
+        return AppPilotError(self.pid, f"{self._label()} at {self.size[0]}x{self.size[1]}", key, message)
+
+    def _label(self) -> str:
+        """The name of the screen the app shows (the one a failing key was pressed on, or that failed to draw)."""
+        from .screens.end import EndScreen
+        from .screens.final_survey import FinalSurveyScreen
+        from .screens.onboarding import OnboardingScreen, PracticeScreen
+        from .screens.ready import ReadyScreen
+        from .screens.round import RoundScreen
+        from .screens.start import StartScreen
+        from .screens.sus import SusScreen
+        from .screens.tlx import TlxScreen
+
+        try:
+            screen = self.app.screen
+        except Exception:  # the app is gone: the last screen it reached
+            return self.screen_name
+        if isinstance(screen, PracticeScreen):
+            return "practice"
+        if isinstance(screen, RoundScreen):
+            return f"round {self.round_index + 1} ({screen.condition}-initiated)"
+        names = {StartScreen: "start screen", FinalSurveyScreen: "final survey", EndScreen: "end screen"}
+        if type(screen) in names:
+            return names[type(screen)]
+        if isinstance(screen, OnboardingScreen):
+            return f"instructions page {screen.page + 1}"
+        if isinstance(screen, ReadyScreen):
+            return f"get-ready screen of round {screen.index + 1}"
+        if isinstance(screen, (TlxScreen, SusScreen)):
+            return f"{'NASA-TLX' if isinstance(screen, TlxScreen) else 'SUS'} of round {screen.round_number}"
+        return self.screen_name
 
     def _crashed(self, key: str | None) -> None:
         exc = getattr(self.app, "_exception", None)
@@ -201,6 +235,7 @@ class ParticipantDriver:
         """Press one key (the `events.Key` that `Pilot.press` sends); fail unless `effect()` holds afterwards."""
         self.app.post_message(key_event(key))
         self.presses += 1
+        self.last_key = key
         if effect is None:
             for _ in range(FAST_TURNS):
                 await self.pilot.pause(0)
@@ -343,6 +378,7 @@ class ParticipantDriver:
         from .screens.round import RoundScreen
 
         name = f"round {index + 1} ({r.condition}-initiated)"
+        self.round_index = index
         await self.wait_for(ReadyScreen, f"get-ready screen of round {index + 1}")
         self.clock.t = 0.0  # the round's clock starts at 0 with this Enter
         await self.press("enter", None, "the round to start")
@@ -523,7 +559,12 @@ class ParticipantDriver:
     async def _run(self) -> None:
         async with self.app.run_test(size=self.size) as pilot:
             self.pilot = pilot
-            await self._session()
+            try:
+                await self._session()
+            except BaseException:
+                # run_test re-raises the app's own exception on the way out: name the screen while it is there.
+                self.screen_name = self._label()
+                raise
         if self.app.return_code != 0:
             raise self.fail("q", f"the app ended with status {self.app.return_code}")
 
@@ -534,7 +575,8 @@ class ParticipantDriver:
         except InputError:
             raise
         except Exception as exc:  # an exception the app re-raised on the way out
-            raise self.fail(None, f"the app failed: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from exc
+            raise self.fail(self.last_key, f"the app failed: {type(exc).__name__}: "
+                            f"{' '.join(str(exc).split())[:200]}") from exc
         return self._finish_record()
 
     def _finish_record(self) -> PilotResult:

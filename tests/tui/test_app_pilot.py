@@ -169,3 +169,15 @@ def test_cli_pilot_app(tmp_path, capsys):
     assert data["synthetic"]["size"] == "100x30" and data["config"]["round_s"] == 3.0
     assert main(["pilot", "--participants", "1", "--app", "--sessions-dir", str(out)]) == 2
     assert "already holds session SIM01" in capsys.readouterr().err
+
+
+def test_a_screen_that_fails_to_draw_is_named(policy, tmp_path, monkeypatch):
+    from tui.widgets.grid import GridView
+
+    def broken(self, y):
+        raise RuntimeError("cannot draw the maze")
+
+    monkeypatch.setattr(GridView, "render_line", broken)
+    with pytest.raises(AppPilotError, match=r"^SIM01: practice at 80x24: key 'Enter': the app failed: RuntimeError: "
+                       r"cannot draw the maze$"):
+        run_app_participant(1, N, policy, CFG, SEED, tmp_path, (80, 24))
