@@ -5,6 +5,13 @@ bar, then shows `SupervisionView`. It owns the round clock: an interval timer
 at the action rate moves it forward unless paused; `n` steps one robot tick.
 Tests pass ``autoplay=False`` and drive the clock themselves (`step`,
 `advance`), so nothing depends on wall-clock time.
+
+`u` teaches the robot live (docs/method.md, "Learning from handovers"): the
+human actions given since the last update (answers to alarms, steps driven
+while holding control) update the policy in a worker thread
+(`core.sim.learn.update_policy`), and the robot's actions, the trigger's
+flagged states and the maps switch to the updated policy in place, the robot
+where it stands.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ class DemoApp(ThemedApp, App):
         Binding("m", "cycle_metric", "metric"),
         Binding("plus,equals_sign", "fraction(1)", "+flagged", key_display="+"),
         Binding("minus", "fraction(-1)", "-flagged", key_display="-"),
+        Binding("u", "learn", "learn from me"),
         Binding("q", "quit", "quit"),
     ]
 
@@ -66,6 +74,7 @@ class DemoApp(ThemedApp, App):
         card_pairs: int = 8,
         alarm_beeps: int = 3,
         theme: str | None = None,
+        learn_method: str = "margin",
     ) -> None:
         super().__init__()
         self.setup_themes(theme)
@@ -92,6 +101,16 @@ class DemoApp(ThemedApp, App):
         self._t = 0.0
         self._last = time.monotonic()
         self._timer = None
+        self.learn_method = learn_method
+        """Learning method of the `u` key (`core.sim.learn.METHODS`)."""
+        self.learning = False
+        """An update is running in its worker."""
+        self.updates: list[Any] = []
+        """LearnReport of every update so far."""
+        self.last_update = ""
+        """What the last update changed, in words (also shown as a notice)."""
+        self._labels_from = 0
+        """Index into the engine's events of the first human action not learned from yet."""
         self.sub_title = f"{layout.name} · seed {seed} · controller {controller}"
 
     # -- composition ----------------------------------------------------------
@@ -221,12 +240,15 @@ class DemoApp(ThemedApp, App):
         self.alarm(message.beeps)
 
     # -- actions ----------------------------------------------------------------
-    HIDDEN_WHILE_TOO_SMALL = ("step", "cycle_metric", "fraction")
+    HIDDEN_WHILE_TOO_SMALL = ("step", "cycle_metric", "fraction", "learn")
     """Actions that change what the panels show: off while "terminal too small" hides them."""
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action in self.HIDDEN_WHILE_TOO_SMALL:
-            return self.view is not None and not self.view.too_small
+            if self.view is None or self.view.too_small:
+                return False
+            if action == "learn" and self.learning:
+                return None  # shown, disabled, until the update is in
         return True
 
     @on(SupervisionView.SizeChecked)
@@ -238,7 +260,13 @@ class DemoApp(ThemedApp, App):
         if self.view is None:
             return
         self.view.paused = self.paused
-        self.view.note = f"{self.controller_name} · {self.metric} {self.fraction:.0%}"
+        note = f"{self.controller_name} · {self.metric} {self.fraction:.0%}"
+        if self.learning:
+            note += " · learning…"
+        elif self.updates:
+            n = sum(r.labels for r in self.updates)
+            note += f" · learned from {n} action{'s' if n != 1 else ''}"
+        self.view.note = note
         self.view.sync()
 
     def action_pause(self) -> None:
@@ -275,3 +303,78 @@ class DemoApp(ThemedApp, App):
         self.fraction = new
         self.view.set_fraction(new)
         self._update_note()
+
+    # -- teaching the robot ------------------------------------------------------
+    def pending_labels(self) -> list:
+        """The human actions given since the last update, as handover records."""
+        from core.study.labels import records_from_events
+
+        if self.engine is None:
+            return []
+        return records_from_events(self.engine.events[self._labels_from:], self.policy.world(), "demo")
+
+    def action_learn(self) -> None:
+        """Learn from the human actions given since the last update (a worker thread; the robot runs on)."""
+        if self.view is None or self.learning:
+            return
+        records = self.pending_labels()
+        if not records:
+            self.notify("Nothing new to learn from: answer an alarm or drive the robot first.",
+                        title="Teach the robot", severity="warning", timeout=3)
+            return
+        from core.study.learning import learn_seed
+
+        self._labels_from = len(self.engine.events)
+        self.learning = True
+        self.refresh_bindings()
+        self._update_note()
+        self.notify(f"Learning from {len(records)} of your action{'s' if len(records) != 1 else ''} ...",
+                    title="Teach the robot", timeout=2)
+        self.learn(self.policy, records, learn_seed(self.seed, len(self.updates)))
+
+    @work(thread=True, exclusive=True, group="learn")
+    def learn(self, policy: Any, records: list, seed: int) -> None:
+        from core.sim.learn import update_policy
+
+        try:
+            new, report = update_policy(policy, records, self.learn_method, seed=seed)
+        except InputError as exc:
+            self.call_from_thread(self._learn_failed, str(exc))
+            return
+        self.call_from_thread(self._learned, policy, new, report, records)
+
+    def _learn_failed(self, error: str) -> None:
+        self.learning = False
+        self.refresh_bindings()
+        self._update_note()
+        self.notify(error, title="Learning failed", severity="error", timeout=6)
+
+    def _learned(self, old: Any, new: Any, report: Any, records: list) -> None:
+        """Swap the updated policy in: robot actions, flagged states and maps; the robot stays where it is."""
+        self.policy = new
+        self.engine.swap_actions(new.actions, new.optimal)
+        self.view.set_policy(new)
+        self.updates.append(report)
+        self.learning = False
+        self.last_update = update_summary(old, new, report, records, self.metric, self.fraction)
+        self.refresh_bindings()
+        self._update_note()
+        self.notify(self.last_update, title="The robot learned", timeout=8)
+
+
+def update_summary(old: Any, new: Any, report: Any, records: list, metric: str, fraction: float) -> str:
+    """What one update changed, in a few lines: labels, greedy actions, accuracy, flagged states."""
+    alarms = sum(r.source == "alarm" for r in records)
+    n_ev = int(old.evaluable.sum())
+    before = old.unconfident(metric, fraction)
+    after = new.unconfident(metric, fraction)
+    return (
+        f"{report.labels} action{'s' if report.labels != 1 else ''} at {report.labelled_states} "
+        f"state{'s' if report.labelled_states != 1 else ''} ({alarms} answering alarms, "
+        f"{report.labels - alarms} driving); {report.method}.\n"
+        f"Greedy action changed in {len(report.changed_states)} of {n_ev} states "
+        f"({report.changed_at_labels} of the labelled).\n"
+        f"Accuracy {100 * old.accuracy:.1f}% -> {100 * new.accuracy:.1f}%.\n"
+        f"Flagged ({metric} {fraction:.0%}): {int(before.sum())} -> {int(after.sum())} states, "
+        f"{int((before & ~old.accurate).sum())} -> {int((after & ~new.accurate).sum())} of them wrong."
+    )

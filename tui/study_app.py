@@ -115,6 +115,14 @@ class StudyApp(ThemedApp, App[int]):
 
         error: str
 
+    @dataclass
+    class RoundPolicyReady(Message):
+        """The policies of the rounds up to `index` are rebuilt (learning between rounds)."""
+
+        index: int
+        chain: list
+        """RoundPolicy of rounds 0..index (`core.study.learning.round_policies`)."""
+
     def __init__(
         self,
         *,
@@ -168,6 +176,8 @@ class StudyApp(ThemedApp, App[int]):
         self._start: StartScreen | None = None
         self._quit_armed_at: float | None = None
         """Clock time of the first Ctrl+Q of a pair, or None."""
+        self.round_policies: dict[int, Any] = {}
+        """Round index -> the RoundPolicy it runs (`core.study.learning`), once known."""
 
     # ---- start and policy ---------------------------------------------
 
@@ -320,6 +330,9 @@ class StudyApp(ThemedApp, App[int]):
             self._finish()
 
     def _play_round(self, index: int) -> None:
+        if self._round_policy(index) is None:
+            self._prepare_round_policy(index)
+            return
         # The clock starts only when the participant says so, not while they read.
         self.stage = "ready"
         condition = self.condition_order[index]
@@ -329,13 +342,14 @@ class StudyApp(ThemedApp, App[int]):
     def _start_round(self, index: int) -> None:
         self.stage = "round"
         condition = self.condition_order[index]
-        engine = self._engine(condition, index, practice=False, on_event=self.session.event)
+        run = self._round_policy(index)
+        engine = self._engine(condition, index, practice=False, on_event=self.session.event, policy=run.policy)
         cards = CardGame(
             self.config.card_pairs, self._rng(STREAM_CARDS, index), self.config.card_flip_back_s, on_event=self.session.event
         )
-        self.session.start_round(index, condition, engine.controller)
+        self.session.start_round(index, condition, engine.controller, fields=run.log_fields())
         title = f"Round {index + 1} of {len(self.condition_order)}"
-        screen = RoundScreen(engine, cards, self.policy, title=title, condition=condition, **self._screen_options())
+        screen = RoundScreen(engine, cards, run.policy, title=title, condition=condition, **self._screen_options())
         self.push_screen(screen, lambda result: self._after_round(index, result))
 
     def _after_round(self, index: int, result: RoundResult | None) -> None:
@@ -377,22 +391,62 @@ class StudyApp(ThemedApp, App[int]):
         self.exit_message = f"session {self.participant} complete: {path}"
         self.push_screen(EndScreen(self.session.data["rounds"], str(path), pilot=self.pilot))
 
+    # ---- learning between rounds -----------------------------------------
+
+    def _round_policy(self, index: int) -> Any:
+        """The RoundPolicy of round `index`, or None while it is still to be learned."""
+        from core.study.learning import RoundPolicy, first_round_policy, learning_on
+
+        if index not in self.round_policies:
+            if index == 0:
+                self.round_policies[0] = first_round_policy(self.policy, self.config)
+            elif not learning_on(self.config):
+                self.round_policies[index] = RoundPolicy(index, self.policy)
+        return self.round_policies.get(index)
+
+    def _prepare_round_policy(self, index: int) -> None:
+        """Learn the policy of round `index` from the logged rounds before it, in a worker."""
+        self.stage = "learning"
+        # Neutral words: whether participants are told that the robot learns is the study's choice.
+        self.notify("Preparing the next round ...", title="One moment", timeout=3)
+        rounds = [dict(r) for r in self.session.data["rounds"] if r["index"] < index]
+        self._learn_rounds(index, rounds, str(self.session.journal_path))
+
+    @work(thread=True, exclusive=True, group="learn")
+    def _learn_rounds(self, index: int, rounds: list[dict], source: str) -> None:
+        from core.study.learning import round_policies
+
+        try:
+            chain = round_policies(self.policy, self.config, rounds, index, source)
+        except InputError as exc:
+            self.post_message(self.PolicyFailed(str(exc)))
+            return
+        self.post_message(self.RoundPolicyReady(index, chain))
+
+    @on(RoundPolicyReady)
+    def _round_policy_ready(self, message: RoundPolicyReady) -> None:
+        for run in message.chain:
+            self.round_policies[run.index] = run
+        if self.session is not None and self.session.pending == ("round", message.index):
+            self._play_round(message.index)
+
     # ---- pieces -------------------------------------------------------
 
     def _rng(self, stream: int, index: int) -> np.random.Generator:
         return np.random.default_rng([int(self.config.seed), stream, index])
 
-    def _engine(self, condition: str, index: int, *, practice: bool, on_event) -> RoundEngine:
-        controller = make_controller(condition, policy=self.policy, **self.config.controller_params(condition))
+    def _engine(self, condition: str, index: int, *, practice: bool, on_event, policy: Any = None) -> RoundEngine:
+        policy = policy or self.policy
+        controller = make_controller(condition, policy=policy, **self.config.controller_params(condition))
         return RoundEngine(
-            self.policy.world(),
-            self.policy.env,
-            self.policy.actions,
+            policy.world(),
+            policy.env,
+            policy.actions,
             controller,
             self.config.round_config(practice=practice),
             self._rng(STREAM_ENGINE, index),
             on_event=on_event,
-            optimal=self.policy.optimal,
+            optimal=policy.optimal,
         )
 
     def _screen_options(self) -> dict:

@@ -159,6 +159,9 @@ PARTICIPANTS = Table("participants", "one row per participant (session record)",
        source="policy.sha256"),
     _c("policy_episodes", "integer", "Q-learning episodes of the policy.", "count", nullable=True,
        source="policy.episodes"),
+    _c("learn_between_rounds", "string", "Learning method with which the robot learned from each round's human "
+       "actions before the next round (empty: it did not; every round ran `policy_sha256`).", nullable=True,
+       source="config.learn_between_rounds"),
     _c("app_version", "string", "Version of the program that wrote the session.", source="app_version"),
     _c("file", "string", "The session record the row comes from.", source="(file path)"),
 ))
@@ -196,6 +199,12 @@ ROUNDS = Table("rounds", "one row per participant x finished round", (
     CONDITION,
     _c("controller", "string", "Handover controller that ran the round (robot, human, or a baseline).",
        source="rounds[].controller.name"),
+    _c("policy_sha256", "string", "SHA-256 of the policy the robot followed in this round: the round's own when "
+       "the study learned between rounds, else the session's.", nullable=True,
+       source="rounds[].policy_sha256, else policy.sha256"),
+    _c("labels_learned", "integer", "Human actions the round's policy was updated from before the round (those "
+       "of the previous round; empty when the study did not learn between rounds, and for its first round).",
+       "count", nullable=True, source="rounds[].learned.labels"),
     _c("duration_s", "number", "Length of the round.", "s", source="rounds[].duration_s"),
     _count("targets_found", "Balls the robot reached (H1)."),
     _count("traps", "Times the robot entered the trap."),

@@ -33,6 +33,7 @@ from core.analysis.logs import LoadResult, SessionRecord, load_sessions, parse_s
 from core.errors import InputError
 from core.files import commit_temporary, temporary_path
 from core.study.surveys import TLX_SCALES
+from core.study.session import round_policy_sha256
 
 FORMATS = ("csv", "parquet")
 CODEBOOK_FILES = ("codebook.md", "codebook.json")
@@ -144,6 +145,7 @@ def participant_row(data: dict, rec: SessionRecord) -> dict[str, Any]:
         "layout": data["layout"]["name"],
         "policy_sha256": policy.get("sha256"),
         "policy_episodes": policy.get("episodes"),
+        "learn_between_rounds": config.get("learn_between_rounds"),
         "app_version": data["app_version"],
         "file": rec.path,
     }
@@ -165,6 +167,8 @@ def round_rows(data: dict, rec: SessionRecord) -> list[dict[str, Any]]:
             "round": r["index"] + 1,
             "condition": r["condition"],
             "controller": r["controller"].get("name"),
+            "policy_sha256": round_policy_sha256(data, r),
+            "labels_learned": (r.get("learned") or {}).get("labels"),
             "duration_s": r["duration_s"],
             **{k: r[k] for k in ("targets_found", "traps", "matches", "handovers", "alarms", "robot_actions",
                                  "human_actions")},

@@ -423,12 +423,12 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
     from core.study.controllers import make_controller
     from core.study.round import RoundEngine
     from core.study.config import condition_order
+    from core.study.learning import first_round_policy, next_round_policy
 
     pid = participant_id(k, n)
     order = condition_order(pid, cfg.order)
     params_rng, *round_rngs, survey_rng = np.random.default_rng(np.random.SeedSequence([seed, k])).spawn(4)
     p = draw_participant(params_rng)
-    world = policy.world()
     log = None
     if sessions_dir is not None:
         from core.study.session import SessionLog
@@ -439,28 +439,36 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
     record_rounds = []
     by_condition: dict[str, tuple[dict, Experience]] = {}
     clock = 0.0
+    # With learn_between_rounds each round runs the policy learned from the rounds before it
+    # (core.study.learning, as the study app does); without it every round runs `policy`.
+    current = first_round_policy(policy, cfg)
     for index, condition in enumerate(order):
+        if index > 0:
+            current = next_round_policy(current, events, cfg, pid)
+        rp = current.policy
         engine_rng, cards_rng, behave_rng = round_rngs[index].spawn(3)
-        controller = make_controller(condition, policy=policy, **cfg.controller_params(condition))
+        controller = make_controller(condition, policy=rp, **cfg.controller_params(condition))
         sink: Callable | None = None
         events: list[dict] = []
         if log is not None:
-            log.start_round(index, condition, controller)
+            log.start_round(index, condition, controller, fields=current.log_fields())
             sink = log.event
         else:
             sink = events.append
-        engine = RoundEngine(world, policy.env, policy.actions, controller, cfg.round_config(), engine_rng,
-                             on_event=sink, optimal=policy.optimal)
+        engine = RoundEngine(rp.world(), rp.env, rp.actions, controller, cfg.round_config(), engine_rng,
+                             on_event=sink, optimal=rp.optimal)
         cards = CardGame(cfg.card_pairs, cards_rng, cfg.card_flip_back_s, on_event=sink)
-        exp = simulate_round(engine, cards, condition, p, policy.accurate, policy.optimal, behave_rng, cfg.round_s)
+        exp = simulate_round(engine, cards, condition, p, rp.accurate, rp.optimal, behave_rng, cfg.round_s)
         tlx = tlx_answers(p, exp, survey_rng)
         sus = sus_answers(p, exp, survey_rng)
         by_condition[condition] = (tlx, exp)
         if log is not None:
             log.end_round(engine.stats, cards.matches, cfg.round_s)
             log.record_surveys(index, tlx, sus)
+            events = next(r for r in log.data["rounds"] if r["index"] == index)["events"]  # as logged: a study reads them so
         else:
-            record_rounds.append((index, condition, controller.describe(), engine.stats, cards.matches, events, tlx, sus))
+            record_rounds.append((index, condition, controller.describe(), engine.stats, cards.matches, events, tlx, sus,
+                                  current.log_fields()))
         clock += cfg.round_s + SURVEY_S
     final = final_answers(by_condition, survey_rng)
     synthetic = {
@@ -491,10 +499,11 @@ def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, cloc
     from core.study.surveys import sus_record, tlx_record
 
     out_rounds = []
-    for index, condition, controller, stats, matches, events, tlx, sus in rounds:
+    for index, condition, controller, stats, matches, events, tlx, sus, fields in rounds:
         s = stats.to_dict()
         out_rounds.append({
-            "index": index, "condition": condition, "controller": controller, "duration_s": float(cfg.round_s),
+            "index": index, "condition": condition, "controller": controller, **fields,
+            "duration_s": float(cfg.round_s),
             **{key: int(s[key]) for key in ("targets_found", "traps")}, "matches": int(matches),
             **{key: int(s[key]) for key in ("handovers", "alarms", "robot_actions", "human_actions")},
             "response_latency_s": [float(x) for x in s["response_latency_s"]],

@@ -72,6 +72,10 @@ class StudyConfig:
     policy: str | None = None
     """A policy file (`handover train` or `handover learn`) to run instead of training one from `seed` and
     `episodes`; relative to the config file. null = train (cached)."""
+    learn_between_rounds: str | None = None
+    """Learning method (`margin` or `boltzmann`) with which the robot learns from each round's human actions
+    before the next round (a lifelong condition; docs/method.md, "Learning between the rounds of a study");
+    null = every round runs the same policy."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "StudyConfig":
         """Raise InputError on a value outside its domain; return self."""
@@ -110,6 +114,12 @@ class StudyConfig:
             fail("order", f"must be one of {', '.join(ORDERS)}, got {shown(self.order)}")
         if self.policy is not None and not self.policy.strip():
             fail("policy", "must name a policy file, or be null")
+        if self.learn_between_rounds is not None:
+            from core.sim.learn import METHODS as LEARNING_METHODS
+
+            if self.learn_between_rounds not in LEARNING_METHODS:
+                fail("learn_between_rounds", f"unknown learning method {shown(self.learn_between_rounds)} "
+                     f"(known: {', '.join(LEARNING_METHODS)}, or null)")
         from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:

@@ -250,6 +250,19 @@ class RoundEngine:
         self._check()
         return self._flush()
 
+    def swap_actions(self, actions: np.ndarray, optimal: np.ndarray | None = None) -> None:
+        """Follow another policy's greedy actions from the next tick on (the demo's learning key).
+
+        The robot stays where it is, the clock and the counts go on; an
+        alarm in progress stays until the human answers it.
+        """
+        actions = np.asarray(actions, dtype=np.int64)
+        if actions.shape != (self.world.n_states,):
+            raise InputError("policy", f"expected {self.world.n_states} actions (one per state), got shape {actions.shape}")
+        self.actions = actions
+        if optimal is not None:
+            self.optimal = np.asarray(optimal, dtype=np.int64)
+
     def human_toggle(self, t: float) -> list[dict]:
         """Space at round time t."""
         self._require_started()

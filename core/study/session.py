@@ -41,6 +41,9 @@ MAX_JSON_BYTES = 64 << 20
 
 ROUND_COUNT_KEYS = ("targets_found", "traps", "matches", "handovers", "alarms", "robot_actions", "human_actions")
 ROUND_KEYS = ("index", "condition", "controller", "duration_s", *ROUND_COUNT_KEYS, "response_latency_s", "tlx", "sus", "events")
+ROUND_OPTIONAL_KEYS = ("policy_sha256", "learned")
+"""Per-round keys written only when the study learns between rounds (`core.study.learning`); a round
+without them ran the header's policy (`round_policy_sha256`)."""
 TOP_KEYS = (
     "schema", "participant", "pilot", "complete", "started_at", "finished_at", "app_version", "config",
     "layout", "policy", "condition_order", "rounds", "final_survey",
@@ -155,6 +158,7 @@ def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dic
                 "condition": entry["condition"],
                 "controller": entry["controller"],
                 "events": [],
+                **{k: entry[k] for k in ROUND_OPTIONAL_KEYS if k in entry},
             }
         elif kind == "event":
             if current is not None and entry.get("round") == current["index"]:
@@ -162,11 +166,11 @@ def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dic
         elif kind == "round_end":
             if current is None or current["index"] != entry.get("index"):
                 raise InputError(source, "round_end without its round_start", number)
-            record = {k: current[k] for k in ("index", "condition", "controller")}
+            record = {k: current[k] for k in ("index", "condition", "controller", *ROUND_OPTIONAL_KEYS) if k in current}
             record.update(entry["record"])
             record["tlx"], record["sus"] = None, None
             record["events"] = current["events"]
-            rounds[record["index"]] = {k: record.get(k) for k in ROUND_KEYS}
+            rounds[record["index"]] = _round_record(record)
             current = None
         elif kind == "round_aborted":
             current = None
@@ -361,8 +365,14 @@ class SessionLog:
 
     # ---- recording ----------------------------------------------------
 
-    def start_round(self, index: int, condition: str | None = None, controller: Any = None) -> None:
-        """Begin round `index` (must be the next one); controller: its describe() or the controller."""
+    def start_round(self, index: int, condition: str | None = None, controller: Any = None,
+                    fields: Mapping[str, Any] | None = None) -> None:
+        """Begin round `index` (must be the next one); controller: its describe() or the controller.
+
+        fields: optional per-round keys (ROUND_OPTIONAL_KEYS: the policy the
+        round runs and what it learned from), journalled with the start and
+        kept in the round's record.
+        """
         self._check_open()
         if self._current is not None:
             raise RuntimeError(f"round {self._current['index']} is still in progress")
@@ -373,8 +383,10 @@ class SessionLog:
         if condition != expected:
             raise RuntimeError(f"round {index} is the {expected!r} condition, not {condition!r}")
         desc = controller.describe() if hasattr(controller, "describe") else dict(controller or {"name": condition})
-        self._current = {"index": index, "condition": condition, "controller": desc, "events": []}
-        self._append({"kind": "round_start", "index": index, "condition": condition, "controller": desc, "at": now_iso()}, sync=True)
+        extra = _round_fields(fields)
+        self._current = {"index": index, "condition": condition, "controller": desc, "events": [], **extra}
+        self._append({"kind": "round_start", "index": index, "condition": condition, "controller": desc, **extra,
+                      "at": now_iso()}, sync=True)
 
     def event(self, event: Mapping[str, Any]) -> None:
         """Journal one event of the round in progress (also usable as an on_event hook)."""
@@ -415,8 +427,9 @@ class SessionLog:
         }
         cur = self._current
         record = {"index": cur["index"], "condition": cur["condition"], "controller": cur["controller"], **counts,
-                  "tlx": None, "sus": None, "events": cur["events"]}
-        record = {k: record[k] for k in ROUND_KEYS}
+                  "tlx": None, "sus": None, "events": cur["events"],
+                  **{k: cur[k] for k in ROUND_OPTIONAL_KEYS if k in cur}}
+        record = _round_record(record)
         self._append({"kind": "round_end", "index": cur["index"], "record": counts, "at": now_iso()}, sync=True)
         self.data["rounds"] = sorted([*self.data["rounds"], record], key=lambda r: r["index"])
         self._current = None
@@ -516,6 +529,29 @@ class SessionLog:
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("the session log is closed")
+
+
+def _round_fields(fields: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The optional per-round keys given to start_round, checked to be known ones."""
+    extra = dict(fields or {})
+    unknown = sorted(set(extra) - set(ROUND_OPTIONAL_KEYS))
+    if unknown:
+        raise ValueError(f"unknown per-round field {unknown[0]!r} (known: {', '.join(ROUND_OPTIONAL_KEYS)})")
+    return extra
+
+
+def _round_record(record: Mapping[str, Any]) -> dict[str, Any]:
+    """A round's record in the schema's key order; the optional keys, when present, follow the controller."""
+    order = [*ROUND_KEYS[:3], *(k for k in ROUND_OPTIONAL_KEYS if k in record), *ROUND_KEYS[3:]]
+    return {k: record.get(k) for k in order}
+
+
+def round_policy_sha256(data: Mapping[str, Any], round_record: Mapping[str, Any]) -> str | None:
+    """Hash of the policy a round ran: its own `policy_sha256`, else the session header's."""
+    own = round_record.get("policy_sha256")
+    if own is not None:
+        return own
+    return (data.get("policy") or {}).get("sha256")
 
 
 def _layout_info(layout: Any) -> dict[str, Any]:
@@ -683,9 +719,41 @@ def _validate_round(r: Any, i: int, order: list, fail: Callable[[str, str], None
         expect = sus_record(sus["items"])["score"]
         if not _is_num(sus.get("score")) or abs(sus["score"] - expect) > SCORE_TOLERANCE:
             fail(f"{at}.sus.score", f"expected {expect:g} for these items, got {sus.get('score')!r}")
+    _validate_round_policy(r, i, fail)
     events = r["events"]
     if not isinstance(events, list):
         fail(f"{at}.events", "expected a list")
     for j, e in enumerate(events):
         if not isinstance(e, dict) or not _is_num(e.get("t")) or not isinstance(e.get("type"), str):
             fail(f"{at}.events[{j}]", "expected an object with a number 't' and a string 'type'")
+
+
+def _is_sha256(v: Any) -> bool:
+    return isinstance(v, str) and len(v) == 64 and all(c in "0123456789abcdef" for c in v)
+
+
+def _validate_round_policy(r: dict, i: int, fail: Callable[[str, str], None]) -> None:
+    """The optional per-round keys of a study that learns between rounds (ROUND_OPTIONAL_KEYS)."""
+    at = f"rounds[{i}]"
+    if "policy_sha256" in r and not _is_sha256(r["policy_sha256"]):
+        fail(f"{at}.policy_sha256", f"expected a sha256 hex digest, got {r['policy_sha256']!r}")
+    if "learned" not in r or r["learned"] is None:
+        return
+    learned = r["learned"]
+    if not isinstance(learned, dict):
+        fail(f"{at}.learned", "expected an object")
+    if not isinstance(learned.get("method"), str):
+        fail(f"{at}.learned.method", f"expected a string, got {learned.get('method')!r}")
+    for key in ("labels", "alarm_answers", "changed_states", "seed"):
+        if key in learned and (not _is_int(learned[key]) or learned[key] < 0):
+            fail(f"{at}.learned.{key}", f"expected an integer >= 0, got {learned[key]!r}")
+    if not _is_int(learned.get("labels")):
+        fail(f"{at}.learned.labels", "missing")
+    src = learned.get("from_rounds")
+    if not isinstance(src, list) or not all(_is_int(k) and 0 <= k < i for k in src):
+        fail(f"{at}.learned.from_rounds", f"expected indexes of earlier rounds, got {src!r}")
+    if "parent_sha256" in learned and not _is_sha256(learned["parent_sha256"]):
+        fail(f"{at}.learned.parent_sha256", f"expected a sha256 hex digest, got {learned['parent_sha256']!r}")
+    for key in ("accuracy_before", "accuracy_after"):
+        if key in learned and (not _is_num(learned[key]) or not 0 <= learned[key] <= 1):
+            fail(f"{at}.learned.{key}", f"expected a share 0-1, got {learned[key]!r}")

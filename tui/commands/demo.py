@@ -17,7 +17,7 @@ def register(sub) -> None:
         "its per-heading confidence maps and the card game. Keys: space take/return control; "
         "←/l →/r ↑/f robot actions L/R/F; w/a/s/d + Enter or the mouse for the cards; p pause; "
         "n or . single step; m switch metric; +/- flagged fraction; h next heading's map (when fewer than eight "
-        "fit); q quit.",
+        "fit); u learn from the human actions given so far (the maps and flagged states update in place); q quit.",
     )
     p.add_argument("--layout", default=None, metavar="FILE|NAME", help="layout YAML file or shipped layout name (default: the paper's 5x12 maze)")
     p.add_argument("--controller", default="robot", metavar="NAME", help="handover controller: robot (default), human, autonomous, teleop")
@@ -28,6 +28,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the environment, training, spawns and cards (default 0)")
     p.add_argument("--episodes", type=int, default=None, metavar="N", help="training episodes (default 9000)")
     p.add_argument("--rate", type=float, default=2.0, metavar="HZ", help="robot actions per second (default 2)")
+    p.add_argument("--learn-method", default="margin", metavar="M",
+                   help="learning method of the u key: margin (default) or boltzmann")
     add_settings_args(p)
     p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
     p.add_argument("--theme", default=None, metavar="NAME",
@@ -58,6 +60,11 @@ def run(args) -> int:
         raise InputError("--seed", f"must be >= 0, got {args.seed}")
     if args.episodes is not None and args.episodes < 1:
         raise InputError("--episodes", f"must be >= 1, got {args.episodes}")
+    from core.sim.learn import METHODS as LEARNING_METHODS
+
+    if args.learn_method not in LEARNING_METHODS:
+        raise InputError("--learn-method", f"unknown learning method {args.learn_method!r} "
+                         f"(known: {', '.join(LEARNING_METHODS)})")
 
     from ._common import check_theme
 
@@ -87,6 +94,7 @@ def run(args) -> int:
         settings=settings,
         mono=args.no_color,
         theme=args.theme,
+        learn_method=args.learn_method,
     )
     app.run()
     message = getattr(app, "exit_message", None)

@@ -54,5 +54,21 @@ def run(args) -> int:
     print(f"wrote {len(results)} pilot sessions to {args.sessions_dir} "
           f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
           f"participants {t2 - t1:.1f} s)")
+    _print_learning(cfg, results)
     print(f"next: handover analyze {args.sessions_dir} --include-pilot")
     return 0
+
+
+def _print_learning(cfg, results) -> None:
+    """With learn_between_rounds: what the updates between the rounds did, over the participants."""
+    updates = [r["learned"] for res in results for r in res.record["rounds"] if r.get("learned")]
+    if not updates:
+        return
+    labels = [u["labels"] for u in updates]
+    before = [u["accuracy_before"] for u in updates]
+    after = [u["accuracy_after"] for u in updates]
+    changed = [u["changed_states"] for u in updates]
+    print(f"learning between rounds ({cfg.learn_between_rounds}): {len(updates)} updates from {sum(labels)} human "
+          f"actions ({min(labels)}-{max(labels)} a round); greedy action changed in {min(changed)}-{max(changed)} "
+          f"states; accuracy of the policy run next {100 * sum(before) / len(before):.1f}% -> "
+          f"{100 * sum(after) / len(after):.1f}% (mean; {100 * min(after):.1f}-{100 * max(after):.1f}%)")

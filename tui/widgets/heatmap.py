@@ -233,6 +233,15 @@ class HeatmapView(Widget):
                 for y in range(max(region.y, y0), min(region.bottom, rect.bottom)):
                     self._lines.pop((index, y - y0), None)
 
+    def set_policy(self, policy: Any) -> None:
+        """Show another policy of the same layout and environment (a policy updated live): levels and letters."""
+        if (policy.layout.rows, policy.layout.cols) != (self._rows, self._cols):
+            raise ValueError("set_policy needs a policy of the same layout")
+        self.policy = policy
+        self._actions = tuple(int(a) for a in policy.actions)
+        self._recompute()
+        self.refresh()
+
     def configure(self, scale: tuple[int, int], maps: int, per_row: int,
                   window: tuple[int, int] | None = None) -> None:
         """Show `maps` maps (8, 4 or 1), `per_row` side by side, cells `scale` = (columns, rows)."""

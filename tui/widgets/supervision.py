@@ -339,6 +339,14 @@ class SupervisionView(Widget, can_focus=True):
         self.fraction = float(fraction)
         self._retune()
 
+    def set_policy(self, policy: Any) -> None:
+        """Show and trigger on another policy of the same maze (one updated live); the engine keeps its own actions."""
+        self.policy = policy
+        heat = self.heatmap
+        if heat is not None:
+            heat.set_policy(policy)
+        self._retune()
+
     def _retune(self) -> None:
         heat = self.heatmap
         if heat is not None:
