@@ -74,7 +74,7 @@ class StudyConfig:
     `episodes`; relative to the config file. null = train (cached)."""
     learn_between_rounds: str | None = None
     """Learning method (`margin` or `boltzmann`) with which the robot learns from each round's human actions
-    before the next round (a lifelong condition; docs/method.md, "Learning between the rounds of a study");
+    before the next round (a lifelong condition; docs/method.md, "Learning from handovers");
     null = every round runs the same policy."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "StudyConfig":

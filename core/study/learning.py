@@ -1,4 +1,4 @@
-"""Learning between the rounds of a study (docs/method.md, "Learning between the rounds of a study").
+"""Learning between the rounds of a study (docs/method.md, "Learning from handovers").
 
 With the study setting `learn_between_rounds: margin | boltzmann`, round k + 1
 runs the policy updated (`core.sim.learn.update_policy`) from the human
