@@ -190,6 +190,9 @@ class StudyApp(ThemedApp, App[int]):
             f"metric {self.config.metric}, flagged fraction {self.config.handover_fraction:g}",
             f"[b]Layout[/b]  {self.layout_.name}; seed {self.config.seed}",
         ]
+        if getattr(self.config, "learn_between_rounds", None):
+            details.append(f"[b]Learning[/b]  between rounds ({self.config.learn_between_rounds}): round 2 runs the "
+                           "policy updated from round 1's human actions")
         self._start = StartScreen(
             self.participant,
             self.condition_order,
