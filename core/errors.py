@@ -9,16 +9,17 @@ EXCERPT_CHARS = 60
 """Longest quoted value in a message: a value from a file is shown, never dumped."""
 
 
-def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
-    """`value` as a short, printable piece of text for a message.
+def printable(value: Any) -> str:
+    """`value` as text that is safe to print: control characters escaped, nothing cut.
 
-    Strings are shown as their text, everything else as its repr; control
-    characters are escaped (so nothing from a file can move the cursor or
-    retitle a terminal) and the result is cut to `limit` characters.
+    Newlines, escape sequences (screen clear, window title), bidirectional
+    overrides and lone surrogates become visible escapes such as ``\\x1b``, so
+    nothing read from a file can move the cursor, retitle a terminal, split a
+    one-line message or fail to encode.
     """
     text = value if isinstance(value, str) else repr(value)
-    if len(text) > 4 * limit:
-        text = text[: 4 * limit]  # escaping below is linear; never walk a huge value
+    if text.isprintable():
+        return text
     out = []
     for ch in text:
         if ch.isprintable() or ch == " ":
@@ -28,7 +29,20 @@ def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
         else:
             code = ord(ch)
             out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
-    text = "".join(out)
+    return "".join(out)
+
+
+def excerpt(value: Any, limit: int = EXCERPT_CHARS) -> str:
+    """`value` as a short, printable piece of text for a message.
+
+    Strings are shown as their text, everything else as its repr; control
+    characters are escaped (`printable`) and the result is cut to `limit`
+    characters.
+    """
+    text = value if isinstance(value, str) else repr(value)
+    if len(text) > 4 * limit:
+        text = text[: 4 * limit]  # escaping below is linear; never walk a huge value
+    text = printable(text)
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
@@ -49,7 +63,9 @@ class InputError(Exception):
     def __init__(self, source: str | Path | None, message: str, line: int | None = None):
         self.source = str(source) if source is not None else None
         self.line = line
-        self.message = " ".join(str(message).split())  # always one line
+        # Always one line, and safe to print: a value from a file quoted in the
+        # message cannot carry an escape sequence to the terminal.
+        self.message = printable(" ".join(str(message).split()))
         super().__init__(str(self))
 
     def __str__(self) -> str:

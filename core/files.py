@@ -1,10 +1,24 @@
-"""Reading user files with one-line errors (layouts, configs, session logs)."""
+"""Reading and writing user files with one-line errors (layouts, configs, session logs, outputs).
+
+* `read_bounded`/`read_text`: bounded reads, so a wrong file never fills memory;
+* `parse_json`: JSON with bounded numbers (a 400-digit integer is refused where
+  it is read, not deep inside the analysis);
+* `write_output`/`write_json`: the one atomic writer; it never replaces a
+  session journal or record unless the session itself writes it
+  (`session_file` recognises them by name and by content);
+* `check_writable`: the same checks before any work is done.
+"""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
+from typing import Any
 
-from core.errors import InputError
+from core.errors import InputError, excerpt
+
+MAX_JSON_INT = 2**63 - 1
+"""Largest magnitude of a whole number in a JSON input (64-bit, as everywhere in the tool)."""
 
 
 def _size(n: int) -> str:
@@ -51,11 +65,114 @@ def read_text(path: str | Path, kind: str, max_bytes: int) -> str:
         raise InputError(path, f"not a text file (invalid UTF-8 at byte {exc.start})", line) from None
 
 
+class _NumberOutOfRange(ValueError):
+    def __init__(self, text: str):
+        super().__init__(text)
+        self.text = text
+
+
+def _bounded_int(text: str) -> int:
+    # Digits are counted before converting: int() of a huge string is itself slow.
+    if len(text.lstrip("-")) > 19 or abs(int(text)) > MAX_JSON_INT:
+        raise _NumberOutOfRange(text)
+    return int(text)
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if value in (float("inf"), float("-inf")):
+        raise _NumberOutOfRange(text)
+    return value
+
+
+def _no_constant(name: str):
+    raise _NumberOutOfRange(name)
+
+
+def parse_json(text: str, source: str | Path, line: int | None = None, kind: str = "data") -> Any:
+    """Parse JSON text, or InputError naming `source` and the line.
+
+    Numbers are bounded where they are read: a whole number beyond 64 bits, a
+    float that overflows to infinity, and the non-standard NaN and Infinity are
+    refused, so no later arithmetic meets them. `line` is the file line of
+    `text` when it is one line of a larger file (a journal); `kind` names
+    what a cut-off file lacks ("truncated JSON: the file ends before the log does").
+    """
+    import json
+
+    try:
+        return json.loads(text, parse_int=_bounded_int, parse_float=_finite_float, parse_constant=_no_constant)
+    except _NumberOutOfRange as exc:
+        at = line if line is not None else text.count("\n", 0, max(text.find(exc.text), 0)) + 1
+        raise InputError(source, f"number out of range ({excerpt(exc.text, 40)}); whole numbers must be "
+                         f"within ±{MAX_JSON_INT:,} and numbers finite", at) from None
+    except json.JSONDecodeError as exc:
+        at = line if line is not None else exc.lineno
+        if line is None and (exc.pos >= len(text.rstrip()) or exc.msg.startswith("Unterminated string")):
+            # A cut-off file fails at its very end, or inside its last string.
+            raise InputError(source, f"truncated JSON: the file ends before the {kind} does", at) from None
+        raise InputError(source, f"not valid JSON ({exc.msg})", at) from None
+    except RecursionError:
+        raise InputError(source, "JSON nested too deeply", line) from None
+    except ValueError as exc:
+        raise InputError(source, f"not valid JSON ({excerpt(str(exc).split(';')[0], 80)})", line) from None
+
+
+# ---- session files are never replaced by an output ---------------------------
+
+_RECORD_START = re.compile(rb'^\s*\{\s*"schema"\s*:\s*\d+\s*,\s*"participant"\s*:')
+_HEAD_BYTES = 64 << 10
+
+
+def session_file(path: str | Path) -> str | None:
+    """What session file `path` is ("a session journal", "a session record"), or None.
+
+    Recognised by name (``*.jsonl``; ``ID.json`` beside ``ID.jsonl``) and by
+    content (the first bytes of a record or a journal header, so a damaged
+    record, or one copied away from its journal, counts too). The name of a
+    record beside its journal counts even before the record exists;
+    otherwise only existing regular files are session files.
+    """
+    import os
+    import stat
+
+    path = Path(path)
+    if path.name.endswith(".json") and path.with_name(path.name[:-5] + ".jsonl").is_file():
+        return f"a session record (its journal {path.name[:-5]}.jsonl is beside it)"
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    if path.name.endswith(".jsonl"):
+        return "a session journal (*.jsonl)"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(_HEAD_BYTES)
+    except OSError:
+        return None
+    if b'"kind":"header"' in head.replace(b" ", b"") and b'"participant"' in head:
+        return "a session journal"
+    if _RECORD_START.match(head) or (b'"participant"' in head and b'"condition_order"' in head):
+        return "a session record"
+    return None
+
+
+def refuse_session_file(path: str | Path, kind: str) -> None:
+    """InputError if writing the `kind` to `path` would replace a session journal or record."""
+    what = session_file(path)
+    if what is not None:
+        raise InputError(path, f"holds a session log ({what}); refusing to overwrite it with the {kind}; "
+                         "give another file name")
+
+
 def check_writable(path: str | Path, kind: str, option: str | None = None) -> Path:
     """Refuse, before any work is done, an output path that cannot be written.
 
     The folder must exist and be writable; the path itself must not be a
-    directory. option (e.g. "--out") names an empty path. Returns the path.
+    directory nor a session journal or record. option (e.g. "--out") names
+    an empty path. Returns the path.
     """
     import os
 
@@ -64,6 +181,7 @@ def check_writable(path: str | Path, kind: str, option: str | None = None) -> Pa
     path = Path(path)
     if path.is_dir():
         raise InputError(path, f"is a directory; give a file name for the {kind}")
+    refuse_session_file(path, kind)
     parent = path.resolve().parent
     if not parent.is_dir():
         raise InputError(path, f"folder {str(parent)!r} does not exist")
@@ -74,18 +192,26 @@ def check_writable(path: str | Path, kind: str, option: str | None = None) -> Pa
     return path
 
 
-def write_output(path: str | Path, data: bytes, kind: str) -> Path:
+def write_output(path: str | Path, data: bytes, kind: str, session: bool = False) -> Path:
     """Write data to path, atomically for a regular file, or InputError naming it.
 
     A regular file (or a new one) is replaced through a temporary file beside
-    it, so a reader never sees half a file. An existing non-regular target
-    (``/dev/stdout``, a FIFO, a device) is written in place: replacing it would
-    swap a device node for a plain file.
+    it, so a reader never sees half a file; on any failure the temporary file
+    is removed. An existing non-regular target (``/dev/stdout``, a FIFO, a
+    device) is written in place: replacing it would swap a device node for a
+    plain file. Only the session writer (``session=True``) may replace a
+    session record; nothing replaces a journal.
     """
     import os
     import stat
 
+    if not str(path).strip():
+        raise InputError(kind, f"empty file name for the {kind}")
     path = Path(path)
+    if not session:
+        refuse_session_file(path, kind)
+    elif path.name.endswith(".jsonl"):
+        raise InputError(path, f"is a session journal; the {kind} goes beside it, not over it")
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -101,10 +227,12 @@ def write_output(path: str | Path, data: bytes, kind: str) -> Path:
                 fh.write(data)
             return path
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
         tmp = None
         _fsync_dir(path.parent)
@@ -117,6 +245,18 @@ def write_output(path: str | Path, data: bytes, kind: str) -> Path:
             except OSError:
                 pass
     return path
+
+
+def write_all(fd: int, data: bytes) -> None:
+    """Write every byte through `os.write` (which may write fewer than asked), or raise OSError."""
+    import os
+
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        if n <= 0:  # pragma: no cover - a write that makes no progress
+            raise OSError(28, "No space left on device")
+        view = view[n:]
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -143,7 +283,7 @@ def json_default(obj):
     raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
 
 
-def write_json(path: str | Path, data, kind: str, indent: int | None = None) -> Path:
+def write_json(path: str | Path, data, kind: str, indent: int | None = None, session: bool = False) -> Path:
     """`data` as JSON through `write_output` (atomic), compact unless `indent` is given.
 
     Compact by default on purpose: json's C encoder only runs without indent,
@@ -154,4 +294,4 @@ def write_json(path: str | Path, data, kind: str, indent: int | None = None) -> 
     separators = None if indent else (",", ":")
     text = json.dumps(data, indent=indent, separators=separators, allow_nan=False, default=json_default,
                       ensure_ascii=False)
-    return write_output(path, (text + "\n").encode("utf-8"), kind)
+    return write_output(path, (text + "\n").encode("utf-8"), kind, session=session)

@@ -14,7 +14,6 @@ participant out of the forced-choice counts.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -169,21 +168,17 @@ def read_json(path: Path) -> Any:
         text = raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(path, "binary or non-UTF-8 file, not a session log") from None
+    from core.files import parse_json
+
     try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        if path.suffix == ".jsonl" and exc.msg == "Extra data":
+        return parse_json(text, path, kind="log")
+    except InputError as exc:
+        if exc.message.startswith("not valid JSON (Extra data") and path.suffix == ".jsonl":
             raise InputError(path, "a session journal (*.jsonl), not a session record: give the "
                              f"record {path.with_suffix('.json').name} instead") from None
-        # A cut-off file fails at its very end, or inside its last string.
-        if exc.pos >= len(text.rstrip()) or exc.msg.startswith("Unterminated string"):
-            raise InputError(path, "truncated JSON: the file ends before the log does", line=exc.lineno) from None
-        raise InputError(path, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
-    except RecursionError:
-        raise InputError(path, "JSON nested too deeply") from None
-    except ValueError as exc:
-        # e.g. an integer of thousands of digits (Python's int-string conversion limit)
-        raise InputError(path, f"not a usable session log: {str(exc).split(';')[0]}") from None
+        if exc.message.startswith("number out of range"):
+            raise InputError(path, f"not a usable session log: {exc.message}", exc.line) from None
+        raise
 
 
 # -- validation ---------------------------------------------------------------

@@ -127,19 +127,15 @@ def analyze_paths(paths: list[str | Path], include_pilot: bool = False, skip_bad
 
 def check_output_path(path: str | Path, inputs: list[str | Path] = ()) -> None:
     """Refuse an output file that would replace a session log (an input or any other)."""
+    from core.files import refuse_session_file
+
     path = Path(path)
     if path.is_dir():
         raise InputError(path, "is a directory; --out takes a file name, e.g. report.json")
     target = path.resolve()
     if any(Path(q).resolve() == target for q in inputs):
         raise InputError(path, "is one of the session logs being analysed; refusing to overwrite it with the report")
-    if path.is_file():
-        try:
-            data = read_json(path)
-        except InputError:
-            return  # not JSON: an ordinary file the user chose to replace
-        if isinstance(data, dict) and ("participant" in data or "rounds" in data):
-            raise InputError(path, "holds a session log; refusing to overwrite it with the report")
+    refuse_session_file(path, "report")
 
 
 def write_report(report: dict[str, Any], path: str | Path, inputs: list[str | Path] = ()) -> None:

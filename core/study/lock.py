@@ -21,6 +21,7 @@ import os
 import socket
 import struct
 import sys
+import threading
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -31,7 +32,8 @@ LOCK_PREFIX = "."
 LOCK_SUFFIX = ".lock"
 MAX_INFO_BYTES = 4096
 
-_HELD: dict[str, "SessionLock"] = {}
+_HELD: dict[str, "_Held"] = {}
+_GUARD = threading.RLock()  # _HELD and the handle counts, across the threads of this process
 # Locks this process holds. POSIX drops a process's lock when it closes *any*
 # descriptor of the file, so this process must never open its own lock file
 # again to ask who holds it.
@@ -109,12 +111,29 @@ def _text(value) -> str | None:
     return value[:200] if isinstance(value, str) else None
 
 
-class SessionLock:
-    """A held lock; `release` (or the end of the process) lets it go."""
+class _Held:
+    """The one open, locked descriptor of a lock file in this process, shared by its handles."""
 
     def __init__(self, path: Path, fd: int):
         self.path = path
-        self._fd: int | None = fd
+        self.fd = fd
+        self.handles = 0
+        self.holder: Holder | None = None
+
+
+class SessionLock:
+    """A held lock; `release` (or the end of the process) lets it go.
+
+    Within one process the lock is counted, not refused: POSIX record locks
+    belong to the process, and closing any descriptor of the file would drop
+    it, so a second `acquire` here shares the first one's descriptor, and
+    the lock goes when the last handle is released.
+    """
+
+    def __init__(self, held: _Held):
+        self.path = held.path
+        self._held: _Held | None = held
+        held.handles += 1
 
     @classmethod
     def acquire(cls, sessions_dir: str | Path, name: str, what: str | None = None) -> "SessionLock":
@@ -122,13 +141,21 @@ class SessionLock:
 
         what: how the refusal names the thing ("session P10", "the pilot folder").
         """
-        what = what or f"session {name}"
+        with _GUARD:
+            return cls._acquire(sessions_dir, name, what or f"session {name}")
+
+    @classmethod
+    def _acquire(cls, sessions_dir: str | Path, name: str, what: str) -> "SessionLock":
         path = lock_path(sessions_dir, name)
+        mine = _HELD.get(os.path.abspath(path))
+        if mine is not None:
+            return cls(mine)
         while True:
             try:
                 fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
             except OSError as exc:
-                raise InputError(path, f"cannot create the lock file of {what} ({exc.strerror or exc})") from None
+                todo = "; free space, then try again" if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)) else ""
+                raise InputError(path, f"cannot create the lock file of {what} ({exc.strerror or exc}){todo}") from None
             try:
                 fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -147,44 +174,52 @@ class SessionLock:
             if same:
                 break
             os.close(fd)
-        lock = cls(path, fd)
-        lock._write_info()
-        _HELD[os.path.abspath(path)] = lock
-        return lock
+        held = _Held(path, fd)
+        held.holder = _write_info(fd)
+        _HELD[os.path.abspath(path)] = held
+        return cls(held)
 
-    def _write_info(self) -> None:
-        command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
-        self.holder = Holder(pid=os.getpid(), since=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                             host=socket.gethostname(), command=command)
-        """This process, as `holder` reports it to others."""
-        data = json.dumps({"pid": self.holder.pid, "host": self.holder.host, "since": self.holder.since,
-                           "command": command}).encode()
-        try:
-            os.ftruncate(self._fd, 0)
-            os.pwrite(self._fd, data, 0)
-        except OSError:
-            pass  # the lock holds without its note; a full disk must not stop the session here
+    @property
+    def holder(self) -> Holder | None:
+        """This process, as `holder` reports it to others (None once released)."""
+        return None if self._held is None else self._held.holder
 
     @property
     def held(self) -> bool:
-        return self._fd is not None
+        return self._held is not None
 
     def release(self) -> None:
-        """Let the lock go (idempotent); the file is removed first, so nobody waits on a dead name."""
-        if self._fd is None:
-            return
-        _HELD.pop(os.path.abspath(self.path), None)
-        try:
-            os.unlink(self.path)
-        except OSError:
-            pass
-        try:
-            os.close(self._fd)  # closing drops the POSIX lock
-        finally:
-            self._fd = None
+        """Let this handle go (idempotent); the last one removes the file first, so nobody waits on a dead name."""
+        with _GUARD:
+            held, self._held = self._held, None
+            if held is None:
+                return
+            held.handles -= 1
+            if held.handles > 0:
+                return
+            _HELD.pop(os.path.abspath(held.path), None)
+            try:
+                os.unlink(held.path)
+            except OSError:
+                pass
+            os.close(held.fd)  # closing drops the POSIX lock
 
     def __enter__(self) -> "SessionLock":
         return self
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def _write_info(fd: int) -> Holder:
+    """Note who holds the lock in its file, for `holder` in other processes."""
+    command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
+    me = Holder(pid=os.getpid(), since=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                host=socket.gethostname(), command=command)
+    data = json.dumps({"pid": me.pid, "host": me.host, "since": me.since, "command": command}).encode()
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, data, 0)
+    except OSError:
+        pass  # the lock holds without its note; a full disk must not stop the session here
+    return me

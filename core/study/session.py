@@ -18,6 +18,7 @@ record (the analysis uses it too).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -28,9 +29,10 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from core import __version__
-from core.errors import InputError
-from core.files import json_default, read_text, write_json
-from core.study.config import CONDITIONS, check_participant
+from core.errors import InputError, shown
+from core.files import json_default, parse_json, read_text, write_all, write_json
+from core.study.config import CONDITIONS, check_participant, study_config_from_dict
+from core.study.lock import SessionLock
 from core.study.surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
 SCHEMA = 1
@@ -85,7 +87,41 @@ def check_new_session(sessions_dir: str | Path, participant: str) -> None:
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write a session record so that a reader sees the old file or the new one, never half."""
-    write_json(path, data, "session record")
+    write_json(path, data, "session record", session=True)
+
+
+def resume_command(participant: str, sessions_dir: str | Path) -> str:
+    """The command line that continues a session."""
+    return f"handover study --resume {participant} --sessions-dir {sessions_dir}"
+
+
+class SessionWriteError(InputError):
+    """The session's files could not be written (full disk, read-only folder, I/O error).
+
+    The message names the file, says what is kept and what to do; the
+    session log stops writing at the first such fault.
+    """
+
+
+def _what_to_do(exc: OSError) -> str:
+    code = getattr(exc, "errno", None)
+    if code in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+        return "free space"
+    if code == errno.EROFS:
+        return "make the file system writable (it is mounted read-only)"
+    if code in (errno.EACCES, errno.EPERM):
+        return "make the sessions folder writable"
+    if code == errno.EIO:
+        return "check the disk (an I/O error)"
+    return "fix the cause"
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, InputError):
+        # write_output's own message: "cannot write the session record (No space left on device)"
+        inner = exc.message
+        return inner[inner.index("(") + 1: inner.rindex(")")] if "(" in inner and inner.endswith(")") else inner
+    return getattr(exc, "strerror", None) or str(exc)
 
 
 # ---- journal reading ----------------------------------------------------
@@ -112,8 +148,10 @@ def read_journal(path: str | Path) -> tuple[list[dict], int]:
         if not piece.strip():
             continue
         try:
-            obj = json.loads(piece.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+            obj = parse_json(piece.decode("utf-8"), path, line=number)
+        except (UnicodeDecodeError, InputError) as exc:
+            if isinstance(exc, InputError) and exc.message.startswith("number out of range"):
+                raise
             if number == len(pieces) and not tail:
                 torn = len(piece) + 1  # a torn line that still got its newline: cannot be, but tolerate
                 break
@@ -128,13 +166,56 @@ def _empty_record() -> dict[str, Any]:
     return {key: None for key in TOP_KEYS}
 
 
-def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dict, dict | None, bool]:
-    """Replay journal entries: (record, round in progress or None, closed)."""
+def _check_header(head: dict, source: str | Path, participant: str | None) -> None:
+    """The header line of a journal, field by field (line 1)."""
+    def bad(field: str, want: str) -> None:
+        raise InputError(source, f"damaged journal header: {field} must be {want}, got {shown(head.get(field))}", 1)
+
+    if not _is_int(head.get("schema")):
+        bad("schema", "a whole number")
+    if head["schema"] > SCHEMA:
+        raise InputError(source, f"written by a newer version (schema {head['schema']}, this one reads {SCHEMA})", 1)
+    if not isinstance(head.get("participant"), str) or not head["participant"]:
+        bad("participant", "the participant id")
+    if participant is not None and head["participant"] != participant:
+        raise InputError(source, f"damaged journal header: participant is {shown(head['participant'])}, "
+                         f"but the file is {participant}'s", 1)
+    if not isinstance(head.get("pilot"), bool):
+        bad("pilot", "true or false")
+    if not isinstance(head.get("config"), dict):
+        bad("config", "the study config (an object)")
+    lay = head.get("layout")
+    if not isinstance(lay, dict) or not all(isinstance(lay.get(k), str) for k in ("name", "map", "start_heading")):
+        bad("layout", "an object with name, map and start_heading")
+    if not isinstance(head.get("policy"), dict):
+        bad("policy", "an object with sha256, seed and episodes")
+    order = head.get("condition_order")
+    if not isinstance(order, list) or len(order) != len(CONDITIONS) or sorted(map(str, order)) != sorted(CONDITIONS):
+        bad("condition_order", "robot and human in either order")
+    try:
+        study_config_from_dict(head["config"], source)
+    except InputError as exc:
+        raise InputError(source, f"damaged journal header: config: {exc.message}", 1) from None
+
+
+def _need(ok: bool, source: str | Path, number: int, kind: str, what: str) -> None:
+    if not ok:
+        raise InputError(source, f"damaged journal entry ({kind}): {what}", number)
+
+
+def rebuild_from_journal(lines: Sequence[dict], source: str | Path,
+                         participant: str | None = None) -> tuple[dict, dict | None, bool]:
+    """Replay journal entries: (record, round in progress or None, closed).
+
+    Every entry is checked as it is replayed; a damaged one (a field missing,
+    of the wrong type or out of range, a round out of order) is an
+    InputError naming its line. `participant`, when given, must be the
+    header's.
+    """
     if not lines or lines[0].get("kind") != "header":
         raise InputError(source, "journal does not start with a session header", 1)
     head = lines[0]
-    if int(head.get("schema", 0)) > SCHEMA:
-        raise InputError(source, f"written by a newer version (schema {head.get('schema')}, this one reads {SCHEMA})", 1)
+    _check_header(head, source, participant)
     data = _empty_record()
     for key in TOP_KEYS:
         if key in head:
@@ -143,27 +224,44 @@ def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dic
     data["complete"] = False
     data["finished_at"] = None
     data["rounds"] = []
+    order = list(head["condition_order"])
     rounds: dict[int, dict] = {}
     current: dict | None = None
     closed = False
     for number, entry in enumerate(lines[1:], 2):
         kind = entry.get("kind")
         closed = closed and kind == "close"  # anything after a close reopened it (resume)
+        if kind == "header":
+            raise InputError(source, "a second session header inside the journal", number)
         if kind == "round_start":
-            current = {
-                "index": int(entry["index"]),
-                "condition": entry["condition"],
-                "controller": entry["controller"],
-                "events": [],
-            }
+            index = entry.get("index")
+            _need(_is_int(index) and 0 <= index < len(order), source, number, kind,
+                  f"index must be a round number 0-{len(order) - 1}, got {shown(index)}")
+            _need(entry.get("condition") == order[index], source, number, kind,
+                  f"condition must be {order[index]!r} (the condition order), got {shown(entry.get('condition'))}")
+            _need(isinstance(entry.get("controller"), dict) and isinstance(entry["controller"].get("name"), str),
+                  source, number, kind, "controller must be an object with a name")
+            _need(index not in rounds, source, number, kind, f"round {index} has already ended")
+            current = {"index": index, "condition": entry["condition"], "controller": entry["controller"], "events": []}
         elif kind == "event":
+            _need(isinstance(entry.get("event"), dict), source, number, kind, "event must be an object")
             if current is not None and entry.get("round") == current["index"]:
                 current["events"].append(entry["event"])
         elif kind == "round_end":
             if current is None or current["index"] != entry.get("index"):
                 raise InputError(source, "round_end without its round_start", number)
+            rec = entry.get("record")
+            _need(isinstance(rec, dict), source, number, kind, "record must be an object")
+            for key in ROUND_COUNT_KEYS:
+                _need(_is_int(rec.get(key)) and rec[key] >= 0, source, number, kind,
+                      f"record.{key} must be a whole number >= 0, got {shown(rec.get(key))}")
+            _need(_is_num(rec.get("duration_s")) and rec["duration_s"] >= 0, source, number, kind,
+                  f"record.duration_s must be seconds >= 0, got {shown(rec.get('duration_s'))}")
+            lat = rec.get("response_latency_s")
+            _need(isinstance(lat, list) and all(_is_num(v) and v >= 0 for v in lat), source, number, kind,
+                  "record.response_latency_s must be a list of seconds >= 0")
             record = {k: current[k] for k in ("index", "condition", "controller")}
-            record.update(entry["record"])
+            record.update({k: rec[k] for k in ("duration_s", *ROUND_COUNT_KEYS, "response_latency_s")})
             record["tlx"], record["sus"] = None, None
             record["events"] = current["events"]
             rounds[record["index"]] = {k: record.get(k) for k in ROUND_KEYS}
@@ -171,17 +269,27 @@ def rebuild_from_journal(lines: Sequence[dict], source: str | Path) -> tuple[dic
         elif kind == "round_aborted":
             current = None
         elif kind == "surveys":
-            index = int(entry["index"])
+            index = entry.get("index")
+            _need(_is_int(index), source, number, kind, f"index must be a round number, got {shown(index)}")
             if index not in rounds:
                 raise InputError(source, f"surveys for round {index}, which has not ended", number)
+            _need(isinstance(entry.get("tlx"), dict) and isinstance(entry.get("sus"), dict), source, number, kind,
+                  "tlx and sus must be objects")
             rounds[index]["tlx"], rounds[index]["sus"] = entry["tlx"], entry["sus"]
         elif kind == "final_survey":
+            _need(isinstance(entry.get("answers"), dict), source, number, kind, "answers must be an object")
             data["final_survey"] = entry["answers"]
         elif kind == "close":
+            _need(isinstance(entry.get("complete", False), bool), source, number, kind, "complete must be true or false")
             closed = True
             data["complete"] = bool(entry.get("complete"))
             data["finished_at"] = entry.get("finished_at")
     data["rounds"] = [rounds[i] for i in sorted(rounds)]
+    # Whatever the entries add up to must be a valid record (survey scores against answers, ...).
+    try:
+        validate_session(data, source)
+    except InputError as exc:
+        raise InputError(source, f"damaged journal: the session it records is not valid ({exc.message})") from None
     return data, current, closed
 
 
@@ -199,7 +307,9 @@ class SessionLog:
 
     def __init__(self, journal: Path, record: Path, data: dict, *, durable: bool = True,
                  sync_interval_s: float = SYNC_INTERVAL_S, on_sync: Callable[[int], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic, autosync: bool = True):
+                 clock: Callable[[], float] = time.monotonic, autosync: bool = True,
+                 on_fault: Callable[[SessionWriteError], None] | None = None, hint: str | None = None,
+                 lock: SessionLock | None = None):
         # Use create() or resume(); this only opens the journal for appending.
         self.journal_path = journal
         """The JSONL journal."""
@@ -213,14 +323,27 @@ class SessionLog:
         self.sync_interval_s = sync_interval_s
         self.on_sync = on_sync
         """Called with the number of journal lines known to be on disk after every fsync."""
+        self.on_fault = on_fault
+        """Called (instead of raising) with the SessionWriteError of the first write that fails."""
+        self.hint = hint or resume_command(self.participant, journal.parent)
+        """The command that continues the session, named in a write fault's message."""
+        self.fault: SessionWriteError | None = None
+        """The write fault that stopped the log, if any: after it nothing more is written."""
+        self.lock = lock
+        """This process's hold on the session (`core.study.lock`); released by close()."""
         self._clock = clock
         self._lock = threading.RLock()
-        self._fh = open(journal, "a", encoding="utf-8")
+        # Unbuffered: every line goes to the OS in one write the moment it is
+        # appended, so a killed process loses nothing, and a failed write is
+        # known at once (and cut off again, so no torn line stays behind).
+        self._fh = open(journal, "ab", buffering=0)
+        self._size = os.fstat(self._fh.fileno()).st_size
         self._lines_written = 0
         self._lines_synced = 0
         self._last_sync = clock()
         self._current: dict | None = None
         self._closed = False
+        self._starting = False
         self._stop = threading.Event()
         self._syncer: threading.Thread | None = None
         # The background syncer keeps the once-a-second promise even when no
@@ -259,35 +382,60 @@ class SessionLog:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(folder, f"cannot create the sessions folder ({exc.strerror or exc})") from None
-        check_new_session(folder, participant)
-        data = _empty_record()
-        data.update(
-            schema=SCHEMA,
-            participant=participant,
-            pilot=bool(pilot),
-            complete=False,
-            started_at=now_iso(),
-            finished_at=None,
-            app_version=__version__,
-            config=config.to_dict() if hasattr(config, "to_dict") else dict(config),
-            layout=_layout_info(layout),
-            policy={k: policy_info.get(k) for k in ("sha256", "seed", "episodes")},
-            condition_order=order,
-            rounds=[],
-            final_survey=None,
-        )
+        # The lock comes first: nothing is checked or written without it.
+        lock = options.pop("lock", None) or SessionLock.acquire(folder, participant)
+        on_fault = options.pop("on_fault", None)
+        created: list[Path] = []
+        log = None
         try:
-            # O_EXCL: two processes starting the same participant cannot both win.
-            fd = os.open(journal, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            raise InputError(journal, f"session {participant} already exists; use --resume {participant}") from None
-        except OSError as exc:
-            raise InputError(journal, f"cannot create ({exc.strerror or exc})") from None
-        os.close(fd)
-        log = cls(journal, record, data, **options)
-        header = {"kind": "header", **{k: data[k] for k in TOP_KEYS if k not in ("rounds", "final_survey", "complete", "finished_at")}}
-        log._append(header, sync=True)
-        log._write_record()
+            check_new_session(folder, participant)
+            data = _empty_record()
+            data.update(
+                schema=SCHEMA,
+                participant=participant,
+                pilot=bool(pilot),
+                complete=False,
+                started_at=now_iso(),
+                finished_at=None,
+                app_version=__version__,
+                config=config.to_dict() if hasattr(config, "to_dict") else dict(config),
+                layout=_layout_info(layout),
+                policy={k: policy_info.get(k) for k in ("sha256", "seed", "episodes")},
+                condition_order=order,
+                rounds=[],
+                final_survey=None,
+            )
+            try:
+                # O_EXCL: two processes starting the same participant cannot both win.
+                fd = os.open(journal, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                raise InputError(journal, f"session {participant} already exists; use --resume {participant}") from None
+            except OSError as exc:
+                raise SessionWriteError(journal, f"cannot create the session journal ({exc.strerror or exc}); "
+                                        f"nothing of session {participant} was written; {_what_to_do(exc)}, "
+                                        "then start it again") from None
+            created.append(journal)
+            os.close(fd)
+            log = cls(journal, record, data, lock=lock, **options)
+            header = {"kind": "header", **{k: data[k] for k in TOP_KEYS if k not in ("rounds", "final_survey", "complete", "finished_at")}}
+            log._starting = True
+            log._append(header, sync=True)
+            created.append(record)
+            log._write_record()
+            log._starting = False
+        except BaseException:
+            # A session whose creation failed must not exist afterwards: it
+            # would block both a new start and --resume of that id.
+            if log is not None:
+                log._abandon()
+            for path in created:
+                try:
+                    path.unlink()
+                except OSError:
+                    pass
+            lock.release()
+            raise
+        log.on_fault = on_fault
         return log
 
     @classmethod
@@ -301,25 +449,42 @@ class SessionLog:
         if not journal.exists():
             hint = " (only the JSON record exists; it cannot be resumed)" if record.exists() else ""
             raise InputError(journal, f"no session {participant} to resume{hint}")
-        lines, torn = read_journal(journal)
-        data, in_progress, closed = rebuild_from_journal(lines, journal)
-        if closed and data["complete"]:
-            raise InputError(journal, f"session {participant} is already complete")
-        if torn:
-            # Appending after a torn line would glue the next entry onto it.
-            with open(journal, "rb+") as fh:
-                fh.truncate(journal.stat().st_size - torn)
-        log = cls(journal, record, data, **options)
-        if in_progress is not None:
-            log._append({
-                "kind": "round_aborted",
-                "index": in_progress["index"],
-                "reason": "interrupted mid-round; replayed after resume",
-                "events_logged": len(in_progress["events"]),
-                "at": now_iso(),
-            })
-        log._append({"kind": "resume", "at": now_iso(), "torn_bytes_dropped": torn, "next": list(log.pending)}, sync=True)
-        log._write_record()
+        # The lock before the journal is read: another process may be writing it.
+        lock = options.pop("lock", None) or SessionLock.acquire(journal.parent, participant)
+        on_fault = options.pop("on_fault", None)
+        try:
+            lines, torn = read_journal(journal)
+            data, in_progress, closed = rebuild_from_journal(lines, journal, participant)
+            if closed and data["complete"]:
+                raise InputError(journal, f"session {participant} is already complete")
+            log = cls(journal, record, data, lock=lock, **options)
+        except BaseException:
+            lock.release()
+            raise
+        try:
+            if torn:
+                # Appending after a torn line would glue the next entry onto it.
+                try:
+                    os.ftruncate(log._fh.fileno(), log._size - torn)
+                except OSError as exc:
+                    log._report(log._set_fault(exc, journal, "session journal"))
+                log._size -= torn
+            if in_progress is not None:
+                log._append({
+                    "kind": "round_aborted",
+                    "index": in_progress["index"],
+                    "reason": "interrupted mid-round; replayed after resume",
+                    "events_logged": len(in_progress["events"]),
+                    "at": now_iso(),
+                })
+            log._append({"kind": "resume", "at": now_iso(), "torn_bytes_dropped": torn, "next": list(log.pending)},
+                        sync=True)
+            log._write_record()
+        except BaseException:
+            log._abandon()
+            lock.release()
+            raise
+        log.on_fault = on_fault
         return log
 
     # ---- where the session stands -------------------------------------
@@ -453,22 +618,37 @@ class SessionLog:
         self._write_record()
 
     def close(self) -> Path:
-        """Abort a round in progress, mark the session complete if it is, write the record; idempotent."""
+        """Abort a round in progress, mark the session complete if it is, write the record; idempotent.
+
+        After a write fault nothing more is written: the journal keeps what it
+        had, and the lock is let go all the same.
+        """
         if self._closed:
             return self.json_path
-        if self._current is not None:
-            self.abort_round("session closed mid-round")
-        complete = self.pending == ("done",)
-        self.data["complete"] = complete
-        self.data["finished_at"] = now_iso() if complete else None
-        self._append({"kind": "close", "complete": complete, "finished_at": self.data["finished_at"], "at": now_iso()}, sync=True)
-        self._stop.set()
-        if self._syncer is not None:
-            self._syncer.join(timeout=2.0)
-        with self._lock:
-            self._closed = True
-            self._fh.close()
-        self._write_record()
+        try:
+            if self.fault is None:
+                if self._current is not None:
+                    self.abort_round("session closed mid-round")
+                complete = self.pending == ("done",)
+                self.data["complete"] = complete
+                self.data["finished_at"] = now_iso() if complete else None
+                self._append({"kind": "close", "complete": complete, "finished_at": self.data["finished_at"],
+                              "at": now_iso()}, sync=True)
+            self._stop.set()
+            if self._syncer is not None and self._syncer is not threading.current_thread():
+                self._syncer.join(timeout=2.0)
+            with self._lock:
+                self._closed = True
+                self._fh.close()
+            if self.fault is None:
+                self._write_record()
+        finally:
+            with self._lock:
+                self._closed = True
+                if not self._fh.closed:
+                    self._fh.close()
+            if self.lock is not None:
+                self.lock.release()
         return self.json_path
 
     def __enter__(self) -> "SessionLog":
@@ -481,16 +661,22 @@ class SessionLog:
 
     def sync(self) -> None:
         """fsync the journal now (if anything is unsynced)."""
+        fault = None
         with self._lock:
-            if self._closed or self._lines_synced == self._lines_written:
+            if self._closed or self.fault is not None or self._lines_synced == self._lines_written:
                 return
-            self._fh.flush()
-            if self.durable:
-                os.fsync(self._fh.fileno())
-            self._lines_synced = self._lines_written
-            self._last_sync = self._clock()
-            count = self._lines_synced
-        if self.on_sync is not None:
+            try:
+                if self.durable:
+                    os.fsync(self._fh.fileno())
+            except OSError as exc:
+                fault = self._set_fault(exc, self.journal_path, "session journal")
+            else:
+                self._lines_synced = self._lines_written
+                self._last_sync = self._clock()
+                count = self._lines_synced
+        if fault is not None:
+            self._report(fault)
+        elif self.on_sync is not None:
             self.on_sync(count)
 
     def _sync_loop(self) -> None:
@@ -499,19 +685,70 @@ class SessionLog:
                 self.sync()
             except (OSError, ValueError):
                 return  # file closed under us: close() syncs itself
+            except InputError:
+                return  # a write fault without an on_fault hook: the writer meets it at its next append
 
     def _append(self, entry: dict, sync: bool = False) -> None:
-        line = _dumps(entry) + "\n"
+        data = (_dumps(entry) + "\n").encode("utf-8")
+        fault = None
         with self._lock:
-            self._fh.write(line)
-            self._fh.flush()  # into the OS at once: a killed process loses nothing
-            self._lines_written += 1
-            due = self._clock() - self._last_sync >= self.sync_interval_s
-        if sync or due:
+            if self.fault is not None:
+                return  # stopped at a write fault: nothing more goes into this journal
+            try:
+                write_all(self._fh.fileno(), data)
+            except OSError as exc:
+                # A line written in part would be glued to the next one: cut it off again.
+                try:
+                    os.ftruncate(self._fh.fileno(), self._size)
+                except OSError:
+                    pass  # resume drops a torn last line in any case
+                fault = self._set_fault(exc, self.journal_path, "session journal")
+            else:
+                self._size += len(data)
+                self._lines_written += 1
+                due = self._clock() - self._last_sync >= self.sync_interval_s
+        if fault is not None:
+            self._report(fault)
+        elif sync or due:
             self.sync()
 
     def _write_record(self) -> None:
-        write_json_atomic(self.json_path, self.data)
+        if self.fault is not None:
+            return
+        try:
+            write_json_atomic(self.json_path, self.data)
+        except InputError as exc:
+            with self._lock:
+                fault = self._set_fault(exc, self.json_path, "session record")
+            self._report(fault)
+
+    def _set_fault(self, exc: BaseException, path: Path, what: str) -> SessionWriteError:
+        """Stop at a write fault: one message naming the file, what is kept and what to do."""
+        cause = exc if isinstance(exc, OSError) else exc.__context__
+        todo = _what_to_do(cause) if isinstance(cause, OSError) else "fix the cause"
+        if self._starting:
+            message = (f"cannot write the {what} ({_reason(exc)}); nothing of session {self.participant} was kept; "
+                       f"{todo}, then start it again")
+        else:
+            message = (f"cannot write the {what} ({_reason(exc)}); everything recorded before is kept in "
+                       f"{self.journal_path.name}; {todo}, then `{self.hint}`")
+        self.fault = SessionWriteError(path, message)
+        self._stop.set()
+        return self.fault
+
+    def _report(self, fault: SessionWriteError) -> None:
+        # Outside the writer's lock: the hook may close the log (from another thread, too).
+        if self.on_fault is None:
+            raise fault
+        self.on_fault(fault)
+
+    def _abandon(self) -> None:
+        """Close the file without writing anything more (a failed creation)."""
+        self._stop.set()
+        with self._lock:
+            self._closed = True
+            if not self._fh.closed:
+                self._fh.close()
 
     def _check_open(self) -> None:
         if self._closed:
@@ -534,10 +771,7 @@ def load_session(path: str | Path) -> dict:
     """Read and validate a session record (`P07.json`), or InputError."""
     path = Path(path)
     text = read_text(path, "session log", MAX_JSON_BYTES)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(path, f"not valid JSON ({exc.msg})", exc.lineno) from None
+    data = parse_json(text, path, kind="log")
     validate_session(data, path)
     return data
 
