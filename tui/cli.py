@@ -43,7 +43,12 @@ def _interrupted() -> int:
         print("handover: interrupted", file=sys.stderr)
     except (OSError, KeyboardInterrupt):
         pass
-    return 130
+    return _status()
+
+
+def _status() -> int:
+    """Exit status of an interrupted command: 128 + the signal (130 for Ctrl+C, 129 SIGHUP, 143 SIGTERM)."""
+    return 128 + (_INTERRUPTED[-1] if _INTERRUPTED else signal.SIGINT)
 
 
 def _caused_by_interrupt(exc: BaseException) -> bool:
@@ -64,29 +69,57 @@ def _main(argv: list[str] | None) -> int:
     if not getattr(args, "run", None):
         parser.print_help()
         return 0
-    _INTERRUPTED.clear()
-    previous_sigint = None
     try:
-        # Closing the terminal should end a command like Ctrl+C does, so that
-        # commands can save what they hold (session logs flush on the way out).
-        signal.signal(signal.SIGHUP, _hangup)
+        _refuse_empty_values(parser, args)
+    except InputError as exc:
+        print(f"handover: error: {exc}", file=sys.stderr)
+        return 2
+    _INTERRUPTED.clear()
+    previous: dict[int, object] = {}
+    try:
+        # Closing the terminal (SIGHUP) and SIGTERM (a shutdown, `kill`) end a
+        # command like Ctrl+C does, so that commands save what they hold and
+        # a full-screen app restores the terminal on the way out.
+        for signum in (signal.SIGHUP, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, _hangup)
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            previous_sigint = signal.signal(signal.SIGINT, _sigint)
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _sigint)
     except (AttributeError, ValueError):
         pass
     try:
         return _run(args)
     finally:
-        if previous_sigint is not None:
+        for signum, handler in previous.items():
             try:
-                signal.signal(signal.SIGINT, previous_sigint)
-            except ValueError:
+                signal.signal(signum, handler)
+            except (ValueError, TypeError):
                 pass
+
+
+def _refuse_empty_values(parser: argparse.ArgumentParser, args) -> None:
+    """An option given an empty value (`--out ''`) is an error, never the same as leaving it out."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+    actions = list(parser._actions)
+    chosen = sub.choices.get(getattr(args, "command", None)) if sub is not None else None
+    while chosen is not None:
+        actions.extend(chosen._actions)
+        nested = next((a for a in chosen._actions if isinstance(a, argparse._SubParsersAction)), None)
+        chosen = None
+        if nested is not None and nested.dest and getattr(args, nested.dest, None) in nested.choices:
+            chosen = nested.choices[getattr(args, nested.dest)]
+    for action in actions:
+        value = getattr(args, action.dest, None) if action.dest else None
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, str) and not v.strip() for v in values):
+            name = action.option_strings[-1] if action.option_strings else action.metavar or action.dest
+            raise InputError(name, "empty file name or value; give one or leave the option out")
 
 
 def _run(args) -> int:
     try:
         code = int(args.run(args) or 0)
+        if code == 130 and _INTERRUPTED:
+            return _status()  # the command caught the interrupt and said so itself
         # Python drops a KeyboardInterrupt raised inside some internal
         # callbacks (an import lock's, a weakref's): the command then ran on
         # to the end, but the user did press Ctrl+C.
@@ -112,11 +145,11 @@ def _run(args) -> int:
 
 
 _INTERRUPTED: list[int] = []
-"""Signals received (SIGINT); non-empty once the user pressed Ctrl+C."""
+"""Signals received (SIGINT, SIGHUP, SIGTERM); non-empty once the command was asked to stop."""
 
 
 def interrupted() -> bool:
-    """True once Ctrl+C was pressed, even if the KeyboardInterrupt was swallowed on the way."""
+    """True once Ctrl+C was pressed, the terminal closed or SIGTERM came, even if the KeyboardInterrupt was swallowed."""
     return bool(_INTERRUPTED)
 
 
@@ -126,6 +159,7 @@ def _sigint(signum, frame):
 
 
 def _hangup(signum, frame):
+    _INTERRUPTED.append(signum)
     raise KeyboardInterrupt
 
 

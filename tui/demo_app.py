@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from textual import on, work
+from textual.worker import get_current_worker
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Container, Vertical
@@ -22,7 +23,7 @@ from textual.widgets import Footer, Header, Label, ProgressBar
 from core.study.cards import CardGame
 from core.sim.config import Settings
 from core.study.controllers import make_controller
-from core.errors import InputError
+from core.errors import InputError, printable
 from core.sim.metrics import METRICS
 from core.study.round import RoundConfig, RoundEngine
 from core.sim.trigger import DEFAULT_FRACTION
@@ -32,6 +33,10 @@ from .widgets.supervision import SupervisionView
 FRACTION_STEP = 0.05
 FRACTION_MIN, FRACTION_MAX = 0.05, 0.95
 BELL_SPACING_S = 0.25
+
+
+class _Stopped(Exception):
+    """The app is ending: the training thread stops at its next progress report."""
 
 
 class DemoApp(App):
@@ -89,7 +94,8 @@ class DemoApp(App):
         self._t = 0.0
         self._last = time.monotonic()
         self._timer = None
-        self.sub_title = f"{layout.name} · seed {seed} · controller {controller}"
+        self._stopping = False
+        self.sub_title = f"{printable(layout.name)} · seed {seed} · controller {printable(controller)}"
 
     # -- composition ----------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -97,7 +103,8 @@ class DemoApp(App):
         with Container(id="main"):
             if self.policy is None:
                 with Vertical(id="loading"):
-                    yield Label(f"Training the policy for {self.maze.name} (seed {self.seed})…", id="loading-title")
+                    yield Label(f"Training the policy for {printable(self.maze.name)} (seed {self.seed})…",
+                                id="loading-title", markup=False)
                     yield Label("cached after the first run", classes="hint")
                     yield ProgressBar(total=self.settings.train.episodes, show_eta=False, id="progress")
         yield Footer()
@@ -112,16 +119,26 @@ class DemoApp(App):
     def train(self) -> None:
         from core.sim.policyfile import cached_policy
 
+        worker = get_current_worker()
+
         def progress(done: int, total: int) -> None:
+            # Training stops with the app (q, a closed terminal, SIGTERM): no orphan at full CPU.
+            if worker.is_cancelled or self._stopping or _signalled():
+                raise _Stopped
             self.call_from_thread(self._progress, done, total)
 
         try:
             policy = cached_policy(self.maze, self.seed, self.settings, progress=progress, cache=self.cache_dir)
+        except _Stopped:
+            return
         except InputError as exc:
             # A setting the command line could not check up front (e.g. tables too big): one line, exit 2.
             self.call_from_thread(self._fail, str(exc))
             return
         self.call_from_thread(self._policy_ready, policy)
+
+    def on_unmount(self) -> None:
+        self._stopping = True  # a training thread still running stops at its next progress report
 
     def _fail(self, error: str) -> None:
         self.exit_message = f"handover: error: {error}"
@@ -271,3 +288,11 @@ class DemoApp(App):
         self.fraction = new
         self.view.set_fraction(new)
         self._update_note()
+
+
+def _signalled() -> bool:
+    """True once the command got SIGINT, SIGHUP or SIGTERM (tui.cli records them)."""
+    import sys
+
+    cli = sys.modules.get("tui.cli")
+    return bool(cli is not None and cli.interrupted())

@@ -21,14 +21,15 @@ from typing import Any, Callable
 import numpy as np
 from textual import on, work
 from textual.app import App
+from textual.worker import get_current_worker
 from textual.binding import Binding
 from textual.message import Message
 
 from core.study.controllers import make_controller
-from core.errors import InputError
+from core.errors import InputError, printable
 from core.study.round import RoundEngine
 from core.study.cards import CardGame
-from core.study.session import SessionLog
+from core.study.session import SessionLog, SessionWriteError
 
 from .screens.end import EndScreen
 from .screens.final_survey import FinalSurveyScreen
@@ -50,10 +51,14 @@ PRACTICE_INDEX = 100
 
 
 def resume_hint(participant: str, sessions_dir: str | Path) -> str:
-    """The command that continues a session."""
+    """The command that continues a session (control characters of the folder name escaped)."""
     folder = str(sessions_dir)
-    extra = "" if folder in ("sessions", "sessions/") else f" --sessions-dir {folder}"
+    extra = "" if folder in ("sessions", "sessions/") else f" --sessions-dir {printable(folder)}"
     return f"handover study --resume {participant}{extra}"
+
+
+class TrainingStopped(Exception):
+    """The app is ending: the training thread stops at its next progress report."""
 
 
 def step_text(step: tuple) -> str:
@@ -96,6 +101,12 @@ class StudyApp(App[int]):
 
         error: str
 
+    @dataclass
+    class SessionFailed(Message):
+        """The session log could not write (full disk, read-only folder): the one-line error."""
+
+        error: str
+
     def __init__(
         self,
         *,
@@ -109,6 +120,7 @@ class StudyApp(App[int]):
         policy: Any = None,
         load_policy: Callable[[Callable[[int, int], None]], Any] | None = None,
         log: SessionLog | None = None,
+        session_lock: Any = None,
         clock: Callable[[], float] = time.monotonic,
         autotick: bool = True,
         log_options: dict | None = None,
@@ -127,7 +139,13 @@ class StudyApp(App[int]):
         self.load_policy = load_policy
         self.session: SessionLog | None = log
         """The session log; created once the policy is ready (its hash goes in the header)."""
+        self.session_lock = session_lock
+        """The hold on a new session's id taken before the app started (`core.study.lock`); the log takes it over."""
+        if log is not None:
+            log.on_fault = self._session_fault
+            log.hint = resume_hint(participant, sessions_dir)
         self.resumed = log is not None
+        self._stopping = False
         self.clock = clock
         self.autotick = autotick
         self.log_options = dict(log_options or {})
@@ -151,10 +169,12 @@ class StudyApp(App[int]):
         resume_text = None
         if self.session is not None:
             resume_text = step_text(self.session.pending)
+        from rich.markup import escape
+
         details = [
             f"[b]Rounds[/b]  {self.config.round_s:g} s each; robot acts {self.config.action_rate_hz:g}/s; "
             f"metric {self.config.metric}, flagged fraction {self.config.handover_fraction:g}",
-            f"[b]Layout[/b]  {self.layout_.name}; seed {self.config.seed}",
+            f"[b]Layout[/b]  {escape(printable(self.layout_.name))}; seed {self.config.seed}",
         ]
         self._start = StartScreen(
             self.participant,
@@ -176,8 +196,13 @@ class StudyApp(App[int]):
     @work(thread=True, exclusive=True, group="policy")
     def _train(self) -> None:
         last = [-1]
+        worker = get_current_worker()
 
         def progress(done: int, total: int) -> None:
+            # Training must stop with the app (a closed terminal, SIGTERM, Ctrl+Q):
+            # raising here ends the training loop at its next chunk of episodes.
+            if self._stopping or worker.is_cancelled or _signalled():
+                raise TrainingStopped
             percent = int(100 * done / max(total, 1))
             if percent != last[0]:
                 last[0] = percent
@@ -185,6 +210,8 @@ class StudyApp(App[int]):
 
         try:
             policy = self.load_policy(progress)
+        except TrainingStopped:
+            return
         except InputError as exc:
             self.post_message(self.PolicyFailed(str(exc)))
             return
@@ -205,10 +232,20 @@ class StudyApp(App[int]):
     def _failed(self, message: PolicyFailed) -> None:
         self._fail(message.error)
 
+    @on(SessionFailed)
+    def _session_failed(self, message: SessionFailed) -> None:
+        self._fail(message.error)
+
+    def _session_fault(self, error: SessionWriteError) -> None:
+        # Called by the session log from whichever thread met the fault; a message is thread-safe.
+        self.post_message(self.SessionFailed(str(error)))
+
     def _policy_ready(self, policy: Any) -> None:
         self.policy = policy
         try:
             if self.session is None:
+                options = {"lock": self.session_lock, "on_fault": self._session_fault,
+                           "hint": resume_hint(self.participant, self.sessions_dir), **self.log_options}
                 self.session = SessionLog.create(
                     self.sessions_dir,
                     self.participant,
@@ -217,7 +254,7 @@ class StudyApp(App[int]):
                     policy.info(),
                     self.condition_order,
                     pilot=self.pilot,
-                    **self.log_options,
+                    **options,
                 )
             else:
                 logged = (self.session.data.get("policy") or {}).get("sha256")
@@ -231,13 +268,31 @@ class StudyApp(App[int]):
             self._fail(str(exc))
             return
         if self._start is not None:
-            self._start.set_status(f"Policy ready (accuracy {policy.accuracy:.1%}). Log: {self.session.json_path}", ready=True)
+            from rich.markup import escape
+
+            log = escape(printable(self.session.json_path))
+            self._start.set_status(f"Policy ready (accuracy {policy.accuracy:.1%}). Log: {log}", ready=True)
 
     def _fail(self, error: str) -> None:
-        self.exit_message = f"handover: error: {error}"
+        if self.return_code == 2 and self.exit_message:
+            return  # the first fault is the one to report
+        self.exit_message = f"handover: error: {printable(error)}"
         if self.session is not None:
             self.session.close()
         self.exit(2, return_code=2)
+
+    def stop_work(self) -> None:
+        """End the training thread at its next progress report (the app is ending)."""
+        self._stopping = True
+        try:
+            self.workers.cancel_all()
+        except Exception:
+            pass
+
+    def release_lock(self) -> None:
+        """Let go of the session's id if no session log took the lock over (idempotent)."""
+        if self.session_lock is not None:
+            self.session_lock.release()
 
     # ---- the flow -----------------------------------------------------
 
@@ -417,5 +472,14 @@ class StudyApp(App[int]):
 
     def on_unmount(self) -> None:
         # The app can also end through an exception or a signal: never leave the journal open.
+        self._stopping = True
         if self.session is not None and self.stage != "end":
             self.session.close()
+
+
+def _signalled() -> bool:
+    """True once the command got SIGINT, SIGHUP or SIGTERM (tui.cli records them)."""
+    import sys
+
+    cli = sys.modules.get("tui.cli")
+    return bool(cli is not None and cli.interrupted())

@@ -418,7 +418,43 @@ class PilotResult:
 
 def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | Path | None,
                     durable: bool = False) -> PilotResult:
-    """Participant k (1-based) of n through the protocol; writes its log when sessions_dir is given."""
+    """Participant k (1-based) of n through the protocol; writes its log when sessions_dir is given.
+
+    A write fault (full disk, read-only folder) removes this participant's
+    unfinished files (they are synthetic: the same seed makes them again)
+    and is one InputError saying so.
+    """
+    if sessions_dir is None:
+        return _participant(k, n, policy, cfg, seed, None, durable, [])
+    from core.errors import InputError
+    from core.study.session import SessionWriteError, session_paths
+
+    opened: list = []
+    try:
+        return _participant(k, n, policy, cfg, seed, sessions_dir, durable, opened)
+    except BaseException as exc:
+        for log in opened:
+            try:
+                log.close()  # lets the session's lock go; after a write fault it writes nothing more
+            except Exception:
+                pass
+        if not isinstance(exc, InputError) or (not isinstance(exc, SessionWriteError)
+                                               and "cannot write" not in exc.message):
+            raise
+        pid = participant_id(k, n)
+        for path in session_paths(sessions_dir, pid):
+            try:
+                path.unlink()
+            except OSError:
+                pass
+        done = f"SIM sessions before {pid} are complete" if k > 1 else "no session was completed"
+        reason = exc.message.split(";")[0]
+        raise InputError(exc.source, f"{reason}; {done}, the unfinished {pid} was removed; free space or make "
+                         "the folder writable, then run the pilot again into another --sessions-dir") from None
+
+
+def _participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | Path | None,
+                 durable: bool, opened: list) -> PilotResult:
     from core.study.cards import CardGame
     from core.study.controllers import make_controller
     from core.study.round import RoundEngine
@@ -434,7 +470,8 @@ def run_participant(k: int, n: int, policy, cfg, seed: int, sessions_dir: str | 
         from core.study.session import SessionLog
 
         log = SessionLog.create(sessions_dir, pid, cfg, policy.layout, policy.info(), order, pilot=True,
-                                durable=durable, sync_interval_s=0)
+                                durable=durable, sync_interval_s=0, hint="handover pilot")
+        opened.append(log)
         log.note("synthetic", model_version=MODEL_VERSION, seed=seed, params=asdict(p))
     record_rounds = []
     by_condition: dict[str, tuple[dict, Experience]] = {}
@@ -510,35 +547,69 @@ def _record_in_memory(pid, cfg, policy, order, rounds, final, synthetic, k, cloc
     }
 
 
+PILOT_LOCK = "pilot"
+"""Name of the lock a pilot run holds on its sessions folder (`core.study.lock`)."""
+
+
+def lock_pilot_folder(sessions_dir: str | Path):
+    """Create the folder if need be and hold it for one pilot run, or InputError naming who holds it."""
+    from core.errors import InputError
+    from core.study.lock import SessionLock
+
+    folder = Path(sessions_dir)
+    if folder.is_symlink() and not folder.exists():
+        raise InputError(folder, "is a dangling symbolic link, not a sessions folder")
+    if folder.exists() and not folder.is_dir():
+        raise InputError(folder, "is a file, not a sessions folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(folder, f"cannot create the sessions folder ({exc.strerror or exc})") from None
+    return SessionLock.acquire(folder, PILOT_LOCK, what="the pilot folder")
+
+
 def run_pilot(n: int, policy, cfg, seed: int = 0, sessions_dir: str | Path | None = None,
               progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
-    """n participants, one after the other; sessions_dir None keeps the records in memory."""
-    if sessions_dir is not None:
-        from core.errors import InputError
-        from core.study.session import check_new_session
+    """n participants, one after the other; sessions_dir None keeps the records in memory.
 
-        clash = []
-        for pid in (participant_id(k, n) for k in range(1, n + 1)):
-            try:
-                check_new_session(sessions_dir, pid)
-            except InputError:
-                clash.append(pid)
-        # The same participant number at another id width (SIM01 of a 12-participant run, SIM001 of a
-        # 100-participant one) is the same simulated person under the same seed: a silent duplicate.
-        folder = Path(sessions_dir)
-        if not clash and folder.is_dir():
-            import re
+    Into a folder, the run holds the folder's pilot lock (a second pilot run
+    into it is refused) and each participant's session lock while writing it.
+    """
+    if sessions_dir is None:
+        return [_run_and_report(k, n, policy, cfg, seed, None, progress) for k in range(1, n + 1)]
+    with lock_pilot_folder(sessions_dir):
+        _check_pilot_folder(n, sessions_dir)
+        return [_run_and_report(k, n, policy, cfg, seed, sessions_dir, progress) for k in range(1, n + 1)]
 
-            numbered = re.compile(r"SIM(\d+)\.jsonl?")
-            clash = sorted({q.stem for q in folder.iterdir()
-                            if (m := numbered.fullmatch(q.name)) and 1 <= int(m.group(1)) <= n})
-        if clash:
-            raise InputError(sessions_dir, f"already holds session {clash[0]}"
-                             f"{f' and {len(clash) - 1} more' if len(clash) > 1 else ''}; pilot sessions are never "
-                             "overwritten, use another --sessions-dir")
-    out = []
-    for k in range(1, n + 1):
-        out.append(run_participant(k, n, policy, cfg, seed, sessions_dir))
-        if progress is not None:
-            progress(k, n)
-    return out
+
+def _run_and_report(k, n, policy, cfg, seed, sessions_dir, progress) -> PilotResult:
+    result = run_participant(k, n, policy, cfg, seed, sessions_dir)
+    if progress is not None:
+        progress(k, n)
+    return result
+
+
+def _check_pilot_folder(n: int, sessions_dir: str | Path) -> None:
+    """Refuse a folder that already holds any of the n simulated participants."""
+    import re
+
+    from core.errors import InputError
+    from core.study.session import check_new_session
+
+    clash = []
+    for pid in (participant_id(k, n) for k in range(1, n + 1)):
+        try:
+            check_new_session(sessions_dir, pid)
+        except InputError:
+            clash.append(pid)
+    # The same participant number at another id width (SIM01 of a 12-participant run, SIM001 of a
+    # 100-participant one) is the same simulated person under the same seed: a silent duplicate.
+    folder = Path(sessions_dir)
+    if not clash and folder.is_dir():
+        numbered = re.compile(r"SIM(\d+)\.jsonl?")
+        clash = sorted({q.stem for q in folder.iterdir()
+                        if (m := numbered.fullmatch(q.name)) and 1 <= int(m.group(1)) <= n})
+    if clash:
+        raise InputError(sessions_dir, f"already holds session {clash[0]}"
+                         f"{f' and {len(clash) - 1} more' if len(clash) > 1 else ''}; pilot sessions are never "
+                         "overwritten, use another --sessions-dir")

@@ -240,9 +240,12 @@ def train_batch(
     steps = np.zeros(E, dtype=np.int64)
     done_eps = [0]
     lock = threading.Lock()
+    stop = threading.Event()
 
     def run_env(i: int) -> None:
         for ep0 in range(0, cfg.episodes, _EPISODE_CHUNK):
+            if stop.is_set():
+                return  # the caller gave up (an error, Ctrl+C, a closed terminal): no orphan work
             ep1 = min(ep0 + _EPISODE_CHUNK, cfg.episodes)
             steps[i] += kernel(
                 world.next_state, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
@@ -258,15 +261,22 @@ def train_batch(
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_env, i) for i in range(E)]
         pending = set(futures)
-        while pending:
-            finished = {f for f in pending if f.done()}
-            for f in finished:
-                f.result()  # re-raise a worker's error here
-            pending -= finished
-            if progress is not None:
-                progress(done_eps[0], total)
-            if pending:
-                _wait(pending)
+        try:
+            while pending:
+                finished = {f for f in pending if f.done()}
+                for f in finished:
+                    f.result()  # re-raise a worker's error here
+                pending -= finished
+                if progress is not None:
+                    progress(done_eps[0], total)  # may raise to stop the training
+                if pending:
+                    _wait(pending)
+        except BaseException:
+            # Leaving the pool waits for its threads: make them stop at their next chunk.
+            stop.set()
+            for f in futures:
+                f.cancel()
+            raise
     tables.steps = int(steps.sum())
     return tables
 

@@ -172,6 +172,12 @@ def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> Stud
     return study_config_from_dict(parse_overrides(overrides, depth=1), "--set", base=cfg)
 
 
+def layout_source(config_path: str | Path | None, overrides: list[str] | None) -> str | Path | None:
+    """What a missing layout is blamed on: `--set` when an override named it, else the config file."""
+    keys = {str(item).partition("=")[0].strip() for item in overrides or []}
+    return "--set" if "layout" in keys else config_path
+
+
 def check_participant(participant: str, flag: str = "--participant") -> str:
     """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
     if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):

@@ -81,7 +81,10 @@ def run(args) -> int:
         settings=settings,
         mono=args.no_color,
     )
-    app.run()
+    try:
+        app.run()
+    finally:
+        app._stopping = True  # a training thread still running stops at its next progress report
     message = getattr(app, "exit_message", None)
     if message:
         import sys

@@ -26,11 +26,11 @@ def run(args) -> int:
     import sys
     import time
 
-    from core.errors import InputError
-    from core.analysis.pilot import run_pilot
+    from core.errors import InputError, printable
+    from core.analysis.pilot import lock_pilot_folder, run_pilot
     from core.study.policy import study_policy
     from core.resources import studies_dir
-    from core.study.config import StudyConfig, apply_study_overrides, load_study_config
+    from core.study.config import StudyConfig, apply_study_overrides, layout_source, load_study_config
 
     if not 1 <= args.participants <= 999:
         raise InputError("--participants", f"must be 1-999, got {args.participants}")
@@ -43,16 +43,19 @@ def run(args) -> int:
         cfg = load_study_config(shipped) if shipped.exists() else StudyConfig()
     cfg = apply_study_overrides(cfg, args.set)
 
-    t0 = time.perf_counter()
-    with progress_bar("training the policy", sys.stderr.isatty()) as trained:
-        policy = study_policy(cfg, progress=trained, source=args.config)
-    t1 = time.perf_counter()
-    with progress_bar("simulating participants", sys.stderr.isatty()) as done:
-        results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,
-                            progress=done)
-    t2 = time.perf_counter()
-    print(f"wrote {len(results)} pilot sessions to {args.sessions_dir} "
+    # The folder is held from before the training on: a second run into it is refused at once.
+    with lock_pilot_folder(args.sessions_dir):
+        t0 = time.perf_counter()
+        with progress_bar("training the policy", sys.stderr.isatty()) as trained:
+            policy = study_policy(cfg, progress=trained, source=layout_source(args.config, args.set))
+        t1 = time.perf_counter()
+        with progress_bar("simulating participants", sys.stderr.isatty()) as done:
+            results = run_pilot(args.participants, policy, cfg, seed=args.seed, sessions_dir=args.sessions_dir,
+                                progress=done)
+        t2 = time.perf_counter()
+    folder = printable(args.sessions_dir)
+    print(f"wrote {len(results)} pilot sessions to {folder} "
           f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
           f"participants {t2 - t1:.1f} s)")
-    print(f"next: handover analyze {args.sessions_dir} --include-pilot")
+    print(f"next: handover analyze {folder} --include-pilot")
     return 0

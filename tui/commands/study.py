@@ -42,22 +42,54 @@ def parse_order(text: str) -> list[str]:
     return order
 
 
+def check_sessions_dir(folder) -> None:
+    """InputError, before any app starts, for a --sessions-dir that is a file or a dangling link."""
+    from pathlib import Path
+
+    from core.errors import InputError
+
+    folder = Path(folder)
+    if folder.is_symlink() and not folder.exists():
+        raise InputError(folder, "is a dangling symbolic link, not a sessions folder (--sessions-dir)")
+    if folder.exists() and not folder.is_dir():
+        raise InputError(folder, "is a file, not a sessions folder (--sessions-dir)")
+
+
+def prepare_sessions_dir(folder) -> None:
+    """The sessions folder, made if need be, or InputError before any app starts."""
+    from pathlib import Path
+
+    from core.errors import InputError
+
+    check_sessions_dir(folder)
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(folder, f"cannot create the sessions folder ({exc.strerror or exc})") from None
+
+
 def build_app(args, **app_options):
-    """Validate everything and build the StudyApp (no terminal needed; tests call this)."""
+    """Validate everything and build the StudyApp (no terminal needed; tests call this).
+
+    The session is held (`core.study.lock`) from here on: a second process
+    on the same participant is refused now, before any app starts.
+    """
     from pathlib import Path
 
     from core.errors import InputError
     from core.resources import studies_dir
     from core.sim.layout import load_layout, load_named_layout, resolve_layout
-    from core.study.config import (apply_study_overrides, check_participant, condition_order, load_study_config,
-                                   study_config_from_dict)
+    from core.study.config import (apply_study_overrides, check_participant, condition_order, layout_source,
+                                   load_study_config, study_config_from_dict)
+    from core.study.lock import SessionLock
     from core.study.policy import study_policy
     from core.study.session import SessionLog, check_new_session
 
-    from ..study_app import StudyApp
+    from ..study_app import StudyApp, resume_hint
 
     sessions = Path(args.sessions_dir)
     log = None
+    lock = None
     if args.resume:
         participant = check_participant(args.resume, "--resume")
         if args.participant and args.participant != participant:
@@ -66,7 +98,8 @@ def build_app(args, **app_options):
                             ("--pilot", args.pilot)):
             if given:
                 raise InputError(flag, "a resumed session keeps the settings it started with; drop this option")
-        log = SessionLog.resume(sessions, participant)
+        check_sessions_dir(sessions)
+        log = SessionLog.resume(sessions, participant, hint=resume_hint(participant, sessions))
         try:
             config = study_config_from_dict(log.data["config"], log.journal_path)
             layout = load_layout(resolve_layout(config.layout))
@@ -82,38 +115,59 @@ def build_app(args, **app_options):
         if not args.participant:
             raise InputError("--participant", "give the participant id (e.g. --participant P07), or --resume ID")
         participant = check_participant(args.participant)
+        check_sessions_dir(sessions)
         check_new_session(sessions, participant)
         config_path = Path(args.config) if args.config else studies_dir() / "paper.yaml"
         config = apply_study_overrides(load_study_config(config_path), args.overrides)
-        layout = load_named_layout(config.layout, source=config_path)
+        if args.order and "order" in {str(o).partition("=")[0].strip() for o in args.overrides}:
+            raise InputError("--order", "the condition order is given twice (--order and --set order=); give it once")
+        layout = load_named_layout(config.layout, source=layout_source(config_path, args.overrides))
         if args.order:
             order, order_source = parse_order(args.order), "given with --order"
         else:
             order = condition_order(participant, config.order)
             order_source = f"counterbalanced from {participant}" if config.order == "counterbalanced" else config.order
+        # Everything checked: now hold the id, and look again under the lock (another process may have begun).
+        prepare_sessions_dir(sessions)
+        lock = SessionLock.acquire(sessions, participant)
+        try:
+            check_new_session(sessions, participant)
+        except BaseException:
+            lock.release()
+            raise
         pilot = bool(args.pilot)
 
     def load_policy(progress):
         return study_policy(config, progress, layout=layout)
 
-    return StudyApp(
-        config=config,
-        layout=layout,
-        participant=participant,
-        condition_order=order,
-        sessions_dir=sessions,
-        pilot=pilot,
-        order_source=order_source,
-        load_policy=load_policy,
-        log=log,
-        show_heatmap=not args.no_heatmap,
-        mono=args.mono,
-        **app_options,
-    )
+    try:
+        return StudyApp(
+            config=config,
+            layout=layout,
+            participant=participant,
+            condition_order=order,
+            sessions_dir=sessions,
+            pilot=pilot,
+            order_source=order_source,
+            load_policy=load_policy,
+            log=log,
+            session_lock=lock,
+            show_heatmap=not args.no_heatmap,
+            mono=args.mono,
+            **app_options,
+        )
+    except BaseException:
+        if log is not None:
+            log.close()
+        if lock is not None:
+            lock.release()
+        raise
 
 
 def run(args) -> int:
     import sys
+
+    from core.errors import printable
 
     from ..study_app import resume_hint
 
@@ -121,14 +175,20 @@ def run(args) -> int:
     try:
         app.run()
     except KeyboardInterrupt:
-        # A closed terminal (SIGHUP) arrives here; the journal already holds every event.
-        if app.session is not None:
-            app.session.close()
-        print(f"handover: interrupted; resume with: {resume_hint(app.participant, app.sessions_dir)}", file=sys.stderr)
+        # A closed terminal (SIGHUP) or SIGTERM arrives here; the journal already holds every event.
+        app.stop_work()
+        if app.session is None:
+            print("handover: interrupted before the session started; nothing was recorded", file=sys.stderr)
+            return 130
+        app.session.close()
+        print(f"handover: interrupted; resume with: {printable(resume_hint(app.participant, app.sessions_dir))}",
+              file=sys.stderr)
         return 130
     finally:
+        app.stop_work()
         if app.session is not None:
             app.session.close()
+        app.release_lock()
     if app.exit_message:
-        print(app.exit_message, file=sys.stderr if app.return_code else sys.stdout)
+        print(printable(app.exit_message), file=sys.stderr if app.return_code else sys.stdout)
     return int(app.return_code or 0)
