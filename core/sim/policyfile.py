@@ -21,8 +21,8 @@ import numpy as np
 
 from core import __version__
 from core.sim.config import Settings, apply_mapping, settings_to_dict
-from core.errors import InputError
-from core.files import write_output
+from core.errors import InputError, excerpt, shown
+from core.files import parse_json, write_output
 from core.sim.layout import HEADINGS, Layout, layout_from_dict
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
@@ -150,51 +150,227 @@ def save_policy(policy: Policy, path: str | Path) -> Path:
     return write_output(path, buf.getvalue(), "policy file")
 
 
+MAX_POLICY_BYTES = 256 << 20
+"""Largest policy file read (the biggest layout, 256 x 256, needs about 45 MB uncompressed)."""
+MAX_MEMBERS = 64
+"""Zip entries a policy file may list (the format names 11)."""
+MAX_META_BYTES = 1 << 20
+"""Largest JSON header member."""
+_INT_KINDS, _FLOAT_KINDS = "iu", "f"
+
+
+def _member_spec(n_states: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Every array member the format names: expected shape and dtype kinds."""
+    spec = {"q": ((n_states, 3), _FLOAT_KINDS), "actions": ((n_states,), _INT_KINDS),
+            "evaluable": ((n_states,), "b"), "accurate": ((n_states,), "b"),
+            "optimal": ((n_states,), _INT_KINDS), "distance": ((n_states,), _INT_KINDS)}
+    spec.update({f"score_{name}": ((n_states,), _FLOAT_KINDS) for name in METRICS})
+    return spec
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, source: str, name: str,
+                 shape: tuple[int, ...] | None, kinds: str, max_bytes: int) -> np.ndarray:
+    """One .npy member, its header checked (shape, dtype, declared size) before a byte of data is read."""
+    from numpy.lib import format as npy
+
+    where = f"member {name!r}"
+    if info.file_size > max_bytes:
+        raise InputError(source, f"{where} declares {info.file_size:,} bytes; a policy of this layout needs at most "
+                         f"{max_bytes:,}; not a policy file")
+    try:
+        with zf.open(info) as fh:
+            version = npy.read_magic(fh)
+            if version == (1, 0):
+                got_shape, fortran, dtype = npy.read_array_header_1_0(fh, max_header_size=4096)
+            elif version == (2, 0):
+                got_shape, fortran, dtype = npy.read_array_header_2_0(fh, max_header_size=4096)
+            else:
+                raise InputError(source, f"{where}: unsupported .npy version {version}")
+            if dtype.hasobject or dtype.kind not in kinds or dtype.itemsize > 8 or dtype.subdtype is not None:
+                raise InputError(source, f"{where}: dtype {excerpt(str(dtype), 30)} is not what the format names")
+            if shape is not None and tuple(got_shape) != shape:
+                raise InputError(source, f"{where}: shape {excerpt(tuple(got_shape), 40)}, the layout needs {shape}")
+            count = int(np.prod(got_shape, dtype=np.int64)) if len(got_shape) else 1
+            if count * dtype.itemsize > max_bytes or any(d < 0 for d in got_shape):
+                raise InputError(source, f"{where}: shape {excerpt(tuple(got_shape), 40)} is larger than allowed")
+            if info.file_size < count * dtype.itemsize:
+                raise InputError(source, f"{where}: truncated ({info.file_size:,} bytes for "
+                                 f"{count * dtype.itemsize:,} of data)")
+            raw = fh.read(count * dtype.itemsize)
+    except InputError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, RuntimeError, SyntaxError, NotImplementedError) as exc:
+        raise InputError(source, f"{where} is damaged ({type(exc).__name__})") from None
+    if len(raw) != count * dtype.itemsize:
+        raise InputError(source, f"{where}: truncated")
+    array = np.frombuffer(raw, dtype=dtype, count=count).reshape(got_shape, order="F" if fortran else "C")
+    return np.ascontiguousarray(array)
+
+
+def _check_directory(path: Path, size: int) -> None:
+    """Refuse a zip whose directory lists more entries than a policy has, before zipfile reads it all."""
+    import struct
+
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(max(0, size - (1 << 16) - 22))
+            tail = fh.read()
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < 22:
+        raise InputError(path, "not a policy file (not a zip archive)")
+    entries, cd_size = struct.unpack("<HI", tail[at + 10: at + 16])
+    if entries > MAX_MEMBERS or cd_size > MAX_MEMBERS * 1024:
+        raise InputError(path, f"lists {entries:,} members ({cd_size:,} bytes of directory); a policy file has "
+                         f"{len(_ARRAYS) + len(METRICS) + 1}; not a policy file")
+
+
+def _cell(value, source: str, key: str, layout: Layout, optional: bool = False):
+    if value is None and optional:
+        return None
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        raise InputError(source, f"meta.{key} must be [row, col], got {shown(value)}")
+    r, c = value
+    if not layout.is_free(r, c) or (r, c) == layout.start:
+        raise InputError(source, f"meta.{key} {shown(value)} is not a free cell of the layout other than the start")
+    return (r, c)
+
+
+def _check_meta(meta, source: str) -> None:
+    if not isinstance(meta, dict):
+        raise InputError(source, f"member 'meta' must be a JSON object, got {type(meta).__name__}")
+    schema = meta.get("schema")
+    if not isinstance(schema, int) or isinstance(schema, bool):
+        raise InputError(source, f"meta.schema must be a whole number, got {shown(schema)}")
+    if schema > POLICY_SCHEMA:
+        raise InputError(source, f"policy schema {schema!r} is newer than this version of handover reads ({POLICY_SCHEMA})")
+    for key, kind, ok in (("layout", "an object", lambda v: isinstance(v, dict)),
+                          ("settings", "an object", lambda v: isinstance(v, dict)),
+                          ("seed", "a whole number >= 0",
+                           lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63),
+                          ("sha256", "64 hex digits",
+                           lambda v: isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v) is not None)):
+        if key not in meta:
+            raise InputError(source, f"policy file is incomplete: meta has no {key!r}")
+        if not ok(meta[key]):
+            raise InputError(source, f"meta.{key} must be {kind}, got {shown(meta[key])}")
+
+
 def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
-    """Read a policy file; refuse one from another layout or a newer schema."""
+    """Read a policy file; refuse one from another layout, a newer schema, or anything out of shape.
+
+    Bounded and checked before it is read: only the members the format
+    names are opened; each member's .npy header (shape, dtype) and declared
+    size are checked against the layout's state count before its data is
+    read; then every array is checked (ranges, finite values, the mask of
+    evaluable states, the hash) and the metadata against the layout. Every
+    refusal is one InputError naming the file and the member.
+    """
     path = Path(path)
+    src = str(path)
     if path.is_dir():
         raise InputError(path, "is a directory, not a policy file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    if size > MAX_POLICY_BYTES:
+        raise InputError(path, f"file is larger than {MAX_POLICY_BYTES >> 20} MiB; not a policy file")
+    _check_directory(path, size)
+    try:
+        zf = zipfile.ZipFile(path)
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
     except PermissionError:
         raise InputError(path, "permission denied") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise InputError(path, f"not a policy file ({type(exc).__name__})") from None
-    try:
-        meta = json.loads(bytes(arrays.pop("meta")).decode())
-    except (KeyError, ValueError, UnicodeDecodeError):
-        raise InputError(path, "not a policy file (no header)") from None
-    schema = meta.get("schema")
-    if not isinstance(schema, int) or schema > POLICY_SCHEMA:
-        raise InputError(path, f"policy schema {schema!r} is newer than this version of handover reads ({POLICY_SCHEMA})")
-    try:
+    with zf:
+        members: dict[str, zipfile.ZipInfo] = {}
+        for info in zf.infolist():
+            name = info.filename.removesuffix(".npy")
+            if name in members:
+                raise InputError(path, f"member {excerpt(name, 40)!r} appears twice; not a policy file")
+            members[name] = info
+        if "meta" not in members:
+            raise InputError(path, "not a policy file (no header)")
+        raw = _read_member(zf, members["meta"], src, "meta", None, "u", MAX_META_BYTES)
+        if raw.ndim != 1:
+            raise InputError(path, "member 'meta' must be a 1-D array of bytes")
+        try:
+            text = raw.astype(np.uint8, copy=False).tobytes().decode("utf-8")
+        except UnicodeDecodeError:
+            raise InputError(path, "member 'meta' is not UTF-8 JSON") from None
+        meta = parse_json(text, f"{src} (member 'meta')")
+        _check_meta(meta, src)
         saved = meta["layout"]
         # The saved mapping itself, not YAML text rebuilt from it: a name
         # such as "#1" or "yes" would not survive a round trip through YAML.
         policy_layout = layout_from_dict(
             {k: saved[k] for k in ("name", "start_heading", "map", "description") if k in saved},
-            f"{path} (embedded layout)")
+            f"{src} (embedded layout)")
         if layout is not None and (layout.grid != policy_layout.grid or layout.start_heading != policy_layout.start_heading):
-            raise InputError(path, f"trained on layout {saved['name']!r}, which differs from {layout.name!r} ({layout.source})")
-        settings = apply_mapping(Settings(), meta["settings"], path)
-        env = EnvSpec(goal=tuple(meta["goal"]), trap=tuple(meta["trap"]) if meta["trap"] is not None else None)
-        fields = {name: arrays[name] for name in _ARRAYS}
-        scores = {k[len("score_"):]: v for k, v in arrays.items() if k.startswith("score_")}
-    except InputError:
-        raise
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(path, f"policy file is incomplete or damaged ({exc})") from None
-    S = World(policy_layout).n_states
-    if fields["q"].shape != (S, 3) or any(v.shape != (S,) for v in scores.values()):
-        raise InputError(path, "policy arrays do not match the layout's size")
-    if set(scores) != set(METRICS):
-        raise InputError(path, f"policy file lacks confidence maps for {sorted(set(METRICS) - set(scores))}")
+            raise InputError(path, f"trained on layout {shown(saved.get('name'))}, which differs from "
+                             f"{shown(layout.name)} ({excerpt(layout.source, 200)})")
+        settings = apply_mapping(Settings(), meta["settings"], f"{src} (meta.settings)")
+        settings.validate(f"{src} (meta.settings)")
+        goal = _cell(meta.get("goal"), src, "goal", policy_layout)
+        trap = _cell(meta.get("trap"), src, "trap", policy_layout, optional=True)
+        if trap == goal:
+            raise InputError(path, "meta.trap is the goal cell")
+        for fixed, got, key in ((policy_layout.goal, goal, "goal"), (policy_layout.trap, trap, "trap")):
+            if fixed is not None and got != fixed:
+                raise InputError(path, f"meta.{key} {list(got) if got else got} differs from the layout's fixed {key} {list(fixed)}")
+        env = EnvSpec(goal=goal, trap=trap)
+        world = World(policy_layout)
+        S = world.n_states
+        spec = _member_spec(S)
+        missing = [name for name in spec if name not in members]
+        if missing:
+            what = "confidence maps for" if missing[0].startswith("score_") else "member"
+            raise InputError(path, f"policy file lacks {what} {missing[0].removeprefix('score_')!r}")
+        arrays = {name: _read_member(zf, members[name], src, name, shape, kinds,
+                                     int(np.prod(shape)) * 8 + 4096)
+                  for name, (shape, kinds) in spec.items()}
+    _check_arrays(arrays, world, env, src)
+    fields = {name: arrays[name].astype(np.bool_ if spec[name][1] == "b" else
+                                        np.int64 if spec[name][1] == _INT_KINDS else np.float64, copy=False)
+              for name in _ARRAYS}
+    scores = {name: arrays[f"score_{name}"].astype(np.float64, copy=False) for name in METRICS}
+    digest = _digest(policy_layout, env, {**fields, **{f"score_{k}": v for k, v in scores.items()}})
+    if digest != meta["sha256"]:
+        raise InputError(path, "meta.sha256 does not match the arrays (the file was damaged or edited)")
     return Policy(layout=layout or policy_layout, env=env, scores=scores, settings=settings,
-                  seed=int(meta["seed"]), sha256=str(meta["sha256"]), **fields)
+                  seed=int(meta["seed"]), sha256=digest, **fields)
+
+
+def _check_arrays(arrays: dict[str, np.ndarray], world: World, env: EnvSpec, source: str) -> None:
+    """Ranges, finite values and the evaluable mask of a policy's arrays (one line naming the member)."""
+    def need(ok, name: str, what: str) -> None:
+        if not ok:
+            raise InputError(source, f"member {name!r}: {what}")
+
+    need(np.isfinite(arrays["q"]).all(), "q", "values must be finite")
+    for name in ("actions", "optimal"):
+        a = arrays[name]
+        need(((a >= 0) & (a <= 2)).all(), name, "actions must be 0 (L), 1 (R) or 2 (F)")
+    d = arrays["distance"]
+    need(((d >= -1) & (d <= world.n_states)).all(), "distance", f"must be -1 or 0..{world.n_states}")
+    evaluable = world.evaluable_mask(env)
+    need(np.array_equal(arrays["evaluable"], evaluable), "evaluable", "does not match the layout's free cells, "
+         "goal and trap")
+    need(not (arrays["accurate"] & ~evaluable).any(), "accurate", "marks states that are not evaluable")
+    for name in METRICS:
+        sc = arrays[f"score_{name}"]
+        # -inf is a score (HUCB of a state with too few recorded values: least confident); NaN and +inf are not.
+        on = sc[evaluable]
+        need(not (np.isnan(on).any() or np.isposinf(on).any()), f"score_{name}",
+             "must be a number (or -inf) on every evaluable state")
+        need(np.isnan(sc[~evaluable]).all(), f"score_{name}", "must be NaN off the evaluable states")
 
 
 def cache_dir() -> Path:
