@@ -14,13 +14,15 @@ participant out of the forced-choice counts.
 
 from __future__ import annotations
 
+import errno
 import math
 import os
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from core.errors import InputError
+from core.errors import InputError, excerpt, shown
 from core.study.surveys import TLX_SCALES
 
 SCHEMA = 1
@@ -93,33 +95,86 @@ class LoadResult:
 
 # -- finding and reading files ------------------------------------------------
 
+def _kind(mode: int) -> str:
+    import stat
+
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def _may_be_log(name: str) -> bool:
+    """A name that could hold session logs: *.json, or no suffix at all (a folder's name)."""
+    suffix = os.path.splitext(name)[1]
+    return suffix in ("", ".json")
+
+
 def _walk_logs(root: Path, problems: list[InputError]) -> list[Path]:
     """``*.json`` files under root, sorted; hidden files and folders are not logs.
 
-    A folder that cannot be listed is a problem (appended), never silently
-    left out: the sessions in it would vanish from the analysis.
+    Nothing that may hold a log is left out in silence: a folder that cannot
+    be listed, a dangling symbolic link, a link loop, a FIFO or device named
+    like a log is a problem (appended). A symbolically linked folder is
+    followed, once: a folder reached twice (a link back up) is not walked again.
     """
+    import stat
+
     found: list[Path] = []
-
-    def onerror(exc: OSError) -> None:
-        where = exc.filename or root
-        problems.append(InputError(where, f"cannot read this directory: {exc.strerror or exc}"))
-
-    for folder, dirs, files in os.walk(root, onerror=onerror):
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        base = Path(folder)
-        for name in files:
-            q = base / name
-            if name.endswith(".json") and not name.startswith(".") and q.is_file():
-                found.append(q)
+    walked: set[tuple[int, int]] = set()
+    stack = [root]
+    while stack:
+        folder = stack.pop()
+        try:
+            st = folder.stat()
+        except OSError as exc:
+            problems.append(InputError(folder, f"cannot read this directory: {exc.strerror or exc}"))
+            continue
+        if (st.st_dev, st.st_ino) in walked:
+            continue
+        walked.add((st.st_dev, st.st_ino))
+        try:
+            with os.scandir(folder) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError as exc:
+            problems.append(InputError(folder, f"cannot read this directory: {exc.strerror or exc}"))
+            continue
+        subfolders = []
+        for entry in entries:
+            if entry.name.startswith("."):
+                continue  # hidden: lock files, temporary files, editors' backups
+            q = Path(entry.path)
+            try:
+                mode = os.stat(q).st_mode  # follows a link
+            except FileNotFoundError:
+                if _may_be_log(entry.name):
+                    problems.append(InputError(q, "dangling symbolic link (its target does not exist); not read"))
+                continue
+            except OSError as exc:
+                if _may_be_log(entry.name):
+                    what = "symbolic link loop" if exc.errno == errno.ELOOP else f"cannot read: {exc.strerror or exc}"
+                    problems.append(InputError(q, f"{what}; not read"))
+                continue
+            if stat.S_ISDIR(mode):
+                subfolders.append(q)
+            elif stat.S_ISREG(mode):
+                if entry.name.endswith(".json"):
+                    found.append(q)
+            elif entry.name.endswith(".json"):
+                problems.append(InputError(q, f"{_kind(mode)}, not a session log; not read"))
+        stack.extend(reversed(subfolders))
     return sorted(found)
 
 
 def collect_files(paths: list[str | Path], problems: list[InputError] | None = None) -> list[Path]:
     """Files named, plus every ``*.json`` under directories named (sorted).
 
-    An unreadable directory inside a folder raises an InputError, or, when
-    ``problems`` is given (--skip-bad), is appended there and left out.
+    An unreadable directory (or a dangling link, a FIFO named like a log)
+    inside a folder raises an InputError, or, when ``problems`` is given
+    (--skip-bad), is appended there and left out.
     """
     out: list[Path] = []
     for raw in paths:
@@ -136,6 +191,8 @@ def collect_files(paths: list[str | Path], problems: list[InputError] | None = N
             out.extend(found)
         elif p.is_file():
             out.append(p)
+        elif p.is_symlink() and not p.exists():
+            raise InputError(p, "dangling symbolic link (its target does not exist)")
         elif p.exists():
             raise InputError(p, "not a regular file or directory")
         else:
@@ -335,10 +392,19 @@ def load_sessions(paths: list[str | Path], include_pilot: bool = False, skip_bad
             result.skipped_pilot.append(str(p))
             continue
         result.sessions.append(rec)
-    by_id: dict[str, str] = {}
+    by_id: dict[str, SessionRecord] = {}
     for rec in result.sessions:
-        if rec.participant in by_id:
-            raise InputError(rec.path, f"participant {rec.participant} is also in {by_id[rec.participant]}; "
-                                       "give only one log per participant")
-        by_id[rec.participant] = rec.path
+        key = participant_key(rec.participant)
+        if key in by_id:
+            other = by_id[key]
+            same = "" if other.participant == rec.participant else \
+                f" as {shown(other.participant)} (ids that differ only in case or spaces are one person)"
+            raise InputError(rec.path, f"participant {excerpt(rec.participant)} is also in {excerpt(other.path, 200)}"
+                             f"{same}; give only one log per participant")
+        by_id[key] = rec
     return result
+
+
+def participant_key(participant: str) -> str:
+    """What makes two participant ids the same person: case, spaces and Unicode forms do not count."""
+    return unicodedata.normalize("NFKC", participant).strip().casefold()

@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from core.errors import InputError
+from core.errors import InputError, excerpt, shown
 from core.files import read_text
 from core import resources
 from core.yamlio import key_nodes, load_yaml
@@ -242,7 +242,7 @@ def layout_from_dict(data: Any, source: str | Path = "<memory>", nodes: dict | N
 
     for key in data:
         if key not in KNOWN_KEYS:
-            raise InputError(src, f"unknown key {key!r} (known: {', '.join(KNOWN_KEYS)})", line_of(str(key)))
+            raise InputError(src, f"unknown key {shown(key)} (known: {', '.join(KNOWN_KEYS)})", line_of(str(key)))
     for key in REQUIRED_KEYS:
         if key not in data:
             raise InputError(src, f"missing required key {key!r} (required: {', '.join(REQUIRED_KEYS)})")
@@ -255,12 +255,12 @@ def layout_from_dict(data: Any, source: str | Path = "<memory>", nodes: dict | N
         or not name.strip().isprintable()
         or any(ch.isspace() for ch in name.strip())
     ):
-        shown = repr(name)
+        got = shown(name)
         if name is not None and not isinstance(name, (str, list, dict)):
             # YAML read 2024, 1.5, yes or 2020-01-01 as a number, a boolean or a date
-            shown = f"{name} (read as {type(name).__name__}; put it in quotes, e.g. name: \"{name}\")"
+            got = f"{excerpt(name)} (read as {type(name).__name__}; put it in quotes, e.g. name: \"{excerpt(name)}\")"
         raise InputError(
-            src, f"name must be a short identifier without spaces (at most {MAX_NAME} characters), got {shown}",
+            src, f"name must be a short identifier without spaces (at most {MAX_NAME} characters), got {got}",
             line_of("name"),
         )
     description = data.get("description")
@@ -272,7 +272,7 @@ def layout_from_dict(data: Any, source: str | Path = "<memory>", nodes: dict | N
     heading = data["start_heading"]
     if not isinstance(heading, str) or heading.strip().upper() not in HEADINGS:
         raise InputError(
-            src, f"start_heading must be one of {' '.join(HEADINGS)}, got {heading!r}", line_of("start_heading")
+            src, f"start_heading must be one of {' '.join(HEADINGS)}, got {shown(heading)}", line_of("start_heading")
         )
     start_heading = HEADINGS.index(heading.strip().upper())
 
@@ -394,5 +394,5 @@ def load_named_layout(name_or_path: str | Path | None, source: str | Path | None
     if not path.exists() and not path.is_symlink():
         if source is None:
             raise InputError(name_or_path, _not_found_hint(name_or_path))
-        raise InputError(source, f"layout {str(name_or_path)!r}: {_not_found_hint(name_or_path)}")
+        raise InputError(source, f"layout {shown(str(name_or_path), 300)}: {_not_found_hint(name_or_path)}")
     return load_layout(path)

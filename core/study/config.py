@@ -183,7 +183,7 @@ def check_participant(participant: str, flag: str = "--participant") -> str:
     if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):
         raise InputError(
             flag,
-            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",
+            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {shown(participant)}",
         )
     return participant
 
@@ -200,10 +200,10 @@ def condition_order(participant_id: str, order: str = "counterbalanced") -> list
     if order == "human-first":
         return ["human", "robot"]
     if order != "counterbalanced":
-        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {order!r}")
+        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {shown(order)}")
     digits = "".join(ch for ch in participant_id if ch.isdigit())
     if not digits:
         raise InputError(
-            "--participant", f"participant id {participant_id!r} has no number to counterbalance by; give the order explicitly"
+            "--participant", f"participant id {shown(participant_id)} has no number to counterbalance by; give the order explicitly"
         )
     return ["robot", "human"] if int(digits) % 2 == 1 else ["human", "robot"]

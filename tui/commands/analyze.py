@@ -36,10 +36,12 @@ def fmt_p(p) -> str:
 
 def print_skipped(console, loaded) -> None:
     """One line per skipped bad file and per report JSON found among the logs (never wrapped)."""
+    from ..safe import markup
+
     for line in loaded.skipped_bad:
-        console.print(f"[yellow]skipped bad file:[/] {line}", highlight=False, soft_wrap=True)
+        console.print(f"[yellow]skipped bad file:[/] {markup(line)}", highlight=False, soft_wrap=True)
     for path in getattr(loaded, "skipped_reports", []):
-        console.print(f"[yellow]left out analysis report:[/] {path} (not a session log)", highlight=False,
+        console.print(f"[yellow]left out analysis report:[/] {markup(path)} (not a session log)", highlight=False,
                       soft_wrap=True)
 
 
@@ -64,6 +66,8 @@ def print_report(console, report, loaded) -> None:
 
     from core.analysis.report import HYPOTHESES, MEASURES
 
+    from ..safe import markup
+
     pilots = sum(1 for s in loaded.sessions if s.pilot)
     kinds = f"{len(loaded.sessions) - pilots} real, {pilots} pilot"
     n = report["sessions"]
@@ -77,7 +81,7 @@ def print_report(console, report, loaded) -> None:
             missing = [f"{c} round" for c in ("robot", "human") if c not in s.rounds]
             if s.more_effort is None and s.more_intelligent is None:
                 missing.append("final survey")
-            console.print(f"[yellow]incomplete session[/] {s.participant} ({s.path}): finished rounds used; "
+            console.print(f"[yellow]incomplete session[/] {markup(s.participant)} ({markup(s.path)}): finished rounds used; "
                           f"missing {', '.join(missing) or 'nothing'}; "
                           f"{s.dropped_rounds} unfinished round(s) left out", highlight=False, soft_wrap=True)
 
@@ -89,7 +93,7 @@ def print_report(console, report, loaded) -> None:
     for m in MEASURES:
         t.add_column(heads[m], justify="right")
     for row in report["table"]:
-        t.add_row(row["participant"], row["condition"], *[fmt(row[m]) for m in MEASURES])
+        t.add_row(markup(row["participant"]), markup(row["condition"]), *[fmt(row[m]) for m in MEASURES])
     console.print(t)
 
     # One column per hypothesis keeps the table within 80 columns.
@@ -157,12 +161,14 @@ def run(args) -> int:
 
         figures = write_figures(report, args.plots)
     print_report(console, report, loaded)
+    from ..safe import markup
+
     if args.out:
-        console.print(f"report: {args.out}", highlight=False)
+        console.print(f"report: {markup(args.out)}", highlight=False)
     if args.plots:
         from core.analysis.figures import ERROR_BARS
 
         for p in figures:
-            console.print(f"figure: {p}", highlight=False)
+            console.print(f"figure: {markup(p)}", highlight=False)
         console.print(f"(error bars: {ERROR_BARS})")
     return 0

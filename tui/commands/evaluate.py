@@ -28,6 +28,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from ..safe import plain
+
     from core.errors import InputError
     from core.sim.evaluate import run_evaluation
     from core.files import check_writable
@@ -55,12 +57,12 @@ def run(args) -> int:
         print_sweep(results)
     if args.out is not None:
         _write_json(Path(args.out), results)
-        print(f"results written to {args.out}")
+        print(f"results written to {plain(args.out)}")
     if args.plot is not None:
         from core.sim.figures import plot_fig5
 
         plot_fig5(results, args.plot)
-        print(f"figure written to {args.plot}")
+        print(f"figure written to {plain(args.plot)}")
     return 0
 
 
@@ -84,11 +86,14 @@ def print_results(results: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from ..safe import markup
+
     cfg = results["config"]
     console = Console()
     console.print(
-        f"[bold]{results['layout']}[/]: {cfg['envs']} environments x {cfg['episodes']} episodes, seed {cfg['seed']}, "
-        f"train.start={cfg['train']['start']}, alpha={cfg['train']['alpha']}, hucb.score={cfg['hucb']['score']}"
+        f"[bold]{markup(results['layout'])}[/]: {cfg['envs']} environments x {cfg['episodes']} episodes, "
+        f"seed {cfg['seed']}, train.start={markup(cfg['train']['start'])}, alpha={cfg['train']['alpha']}, "
+        f"hucb.score={markup(cfg['hucb']['score'])}"
     )
     console.print(
         f"mean policy accuracy {_pct(results['policy_accuracy'])}% (paper {_pct(results['paper']['policy_accuracy'])}%), "

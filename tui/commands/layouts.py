@@ -72,8 +72,10 @@ def _summary(layout) -> str:
     goal = "goal fixed" if layout.goal is not None else "goal drawn"
     trap = "trap fixed" if layout.trap is not None else "trap drawn"
     n_free = len(layout.free_cells)
+    from ..safe import plain
+
     return (
-        f"{layout.name}, {layout.rows} x {layout.cols}, start heading {HEADINGS[layout.start_heading]}, "
+        f"{plain(layout.name)}, {layout.rows} x {layout.cols}, start heading {HEADINGS[layout.start_heading]}, "
         f"{goal}, {trap}, {n_free} free cells, {n_states(layout.rows, layout.cols)} states"
     )
 
@@ -83,6 +85,8 @@ def _check(files: list[str]) -> int:
 
     from core.errors import InputError
 
+    from ..safe import plain
+
     bad = 0
     for name in files:
         try:
@@ -91,7 +95,7 @@ def _check(files: list[str]) -> int:
             bad += 1
             print(f"handover: error: {exc}", file=sys.stderr)
             continue
-        print(f"{name}: ok ({_summary(layout)})")
+        print(f"{plain(name)}: ok ({_summary(layout)})")
     if len(files) > 1:
         print(f"{len(files) - bad} of {len(files)} layouts ok")
     return 2 if bad else 0
@@ -104,6 +108,8 @@ def _list() -> int:
     from core.sim.layout import load_layout
     from core.resources import layouts_dir
 
+    from ..safe import plain
+
     folder = layouts_dir()
     rows = [("NAME", "LAYOUT", "SIZE", "GOAL", "TRAP", "FILE", "DESCRIPTION")]
     bad = 0
@@ -112,26 +118,26 @@ def _list() -> int:
             lay = load_layout(path)
         except InputError as exc:
             bad += 1
-            rows.append((path.stem, "-", "-", "-", "-", path.name, f"BROKEN: {exc.message}"))
+            rows.append((plain(path.stem), "-", "-", "-", "-", plain(path.name), f"BROKEN: {exc.message}"))
             continue
         rows.append(
             (
-                path.stem,
-                lay.name,
+                plain(path.stem),
+                plain(lay.name),
                 f"{lay.rows}x{lay.cols}",
                 "fixed" if lay.goal is not None else "drawn",
                 "fixed" if lay.trap is not None else "drawn",
-                path.name,
-                lay.description,
+                plain(path.name),
+                plain(lay.description),
             )
         )
     if len(rows) == 1:
-        print(f"handover: error: {folder}: no shipped layouts found", file=sys.stderr)
+        print(f"handover: error: {plain(folder)}: no shipped layouts found", file=sys.stderr)
         return 2
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     for r in rows:
         print("  ".join(cell.ljust(w) for cell, w in zip(r, widths)) + "  " + r[-1])
-    print(f"\n{len(rows) - 1} layouts in {folder}; pass a NAME (or a file) to --layout, "
+    print(f"\n{len(rows) - 1} layouts in {plain(folder)}; pass a NAME (or a file) to --layout, "
           "'handover layouts show NAME' to see one.")
     return 2 if bad else 0
 
@@ -167,9 +173,13 @@ def _show(name_or_path: str, ascii_only: bool) -> int:
     layout = _load(name_or_path)
     fancy = not ascii_only and _can_encode(ARROWS + "".join(GLYPHS.values()))
     sr, sc = layout.start
-    print(f"{layout.name} ({layout.source})")
+    from ..safe import plain
+
+    print(f"{plain(layout.name)} ({plain(layout.source)})")
     if layout.description:
-        print(layout.description)
+        # A description may span lines: each line is shown, its control characters escaped.
+        for line in layout.description.splitlines():
+            print(plain(line))
     print(_summary(layout))
     width = len(str(layout.rows))
     # Column ruler every 5 cells, so a cell named in an error can be found.

@@ -37,7 +37,9 @@ def run(args) -> int:
         policy = train_policy(layout, args.seed, settings, progress=update)
     save_policy(policy, out)
     flagged = policy.unconfident("hucb", settings.handover.fraction)
-    print(f"{out}: layout {layout.name} ({layout.rows}x{layout.cols}, start {layout.start} "
+    from ..safe import plain
+
+    print(f"{plain(out)}: layout {plain(layout.name)} ({layout.rows}x{layout.cols}, start {layout.start} "
           f"{HEADINGS[layout.start_heading]}), goal {policy.env.goal}, trap {policy.env.trap}, seed {args.seed}, "
           f"{settings.train.episodes} episodes")
     print(f"accuracy {100 * policy.accuracy:.1f}% of {int(policy.evaluable.sum())} evaluable states; "
