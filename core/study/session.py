@@ -751,7 +751,9 @@ class SessionLog:
                 self._fh.close()
 
     def _check_open(self) -> None:
-        if self._closed:
+        # After a write fault the app is on its way out: late events (a last
+        # timer tick) are dropped in silence rather than crash the screens.
+        if self._closed and self.fault is None:
             raise RuntimeError("the session log is closed")
 
 
