@@ -28,7 +28,7 @@ import yaml
 from core.errors import InputError
 from core.files import read_text
 
-MAX_NODES = 200_000
+MAX_NODES = 10_000
 """YAML nodes one document may hold (a 5 x 12 layout has 9, a 256 x 256 one 9 as well: the map is one node)."""
 MAX_DEPTH = 64
 """Nesting of mappings and lists."""
@@ -116,11 +116,18 @@ def load_yaml_file(path: str | Path, kind: str, max_bytes: int = 1 << 20) -> tup
     return load_yaml(read_text(path, kind, max_bytes), Path(path))
 
 
-def yaml_value(raw: str) -> Any:
-    """A `--set` value read as a YAML scalar (numbers as in files); text that is not YAML stays text."""
+def yaml_value(raw: str, source: str = "--set") -> Any:
+    """A `--set` value read as YAML (numbers as in files); text that is not YAML stays text.
+
+    What the reader refuses for its bounds (an alias, too many nodes, too
+    deep) is refused here too, not taken as text: a value means the same
+    after `--set` as in a file.
+    """
     try:
-        _, data = load_yaml(raw, "--set")
-    except InputError:
+        _, data = load_yaml(raw, source)
+    except InputError as exc:
+        if exc.message.startswith(("YAML aliases", "more than", "not valid YAML (nested")):
+            raise InputError(source, exc.message) from None
         return raw
     return data
 
