@@ -164,11 +164,11 @@ def run(args) -> int:
     from ..safe import markup
 
     if args.out:
-        console.print(f"report: {markup(args.out)}", highlight=False)
+        console.print(f"report: {markup(args.out)}", highlight=False, soft_wrap=True)
     if args.plots:
         from core.analysis.figures import ERROR_BARS
 
         for p in figures:
-            console.print(f"figure: {markup(p)}", highlight=False)
+            console.print(f"figure: {markup(p)}", highlight=False, soft_wrap=True)
         console.print(f"(error bars: {ERROR_BARS})")
     return 0
