@@ -214,7 +214,7 @@ def _check_directory(path: Path, size: int) -> None:
     try:
         with open(path, "rb") as fh:
             fh.seek(max(0, size - (1 << 16) - 22))
-            tail = fh.read()
+            tail = fh.read((1 << 16) + 22)
     except OSError as exc:
         raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
     at = tail.rfind(b"PK\x05\x06")
@@ -273,11 +273,16 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
     if path.is_dir():
         raise InputError(path, "is a directory, not a policy file")
     try:
-        size = path.stat().st_size
+        st = path.stat()
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
     except OSError as exc:
         raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    import stat as stat_mod
+
+    if not stat_mod.S_ISREG(st.st_mode):
+        raise InputError(path, "not a regular file (a device, FIFO or socket); not a policy file")
+    size = st.st_size
     if size > MAX_POLICY_BYTES:
         raise InputError(path, f"file is larger than {MAX_POLICY_BYTES >> 20} MiB; not a policy file")
     _check_directory(path, size)

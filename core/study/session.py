@@ -30,7 +30,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from core import __version__
 from core.errors import InputError, shown
-from core.files import json_default, parse_json, read_text, write_all, write_json
+from core.files import json_default, parse_json, read_bounded, read_text, write_all, write_json
 from core.study.config import CONDITIONS, check_participant, study_config_from_dict
 from core.study.lock import SessionLock
 from core.study.surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
@@ -40,6 +40,8 @@ SCHEMA = 1
 SYNC_INTERVAL_S = 1.0
 """Longest time a journal line waits for its fsync."""
 MAX_JSON_BYTES = 64 << 20
+MAX_JOURNAL_BYTES = 512 << 20
+"""Largest journal read (a two-hour session writes a few MB)."""
 
 ROUND_COUNT_KEYS = ("targets_found", "traps", "matches", "handovers", "alarms", "robot_actions", "human_actions")
 ROUND_KEYS = ("index", "condition", "controller", "duration_s", *ROUND_COUNT_KEYS, "response_latency_s", "tlx", "sus", "events")
@@ -134,12 +136,7 @@ def read_journal(path: str | Path) -> tuple[list[dict], int]:
     is an InputError naming the line.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+    raw = read_bounded(path, "session journal", MAX_JOURNAL_BYTES)
     out: list[dict] = []
     pieces = raw.split(b"\n")
     tail = pieces.pop()  # after the last newline: b"" unless the last write was torn
@@ -453,6 +450,9 @@ class SessionLog:
         lock = options.pop("lock", None) or SessionLock.acquire(journal.parent, participant)
         on_fault = options.pop("on_fault", None)
         try:
+            if journal.stat().st_size == 0:
+                raise InputError(journal, f"is empty: the start of session {participant} failed before anything was "
+                                 f"recorded; remove this file, then start {participant} again")
             lines, torn = read_journal(journal)
             data, in_progress, closed = rebuild_from_journal(lines, journal, participant)
             if closed and data["complete"]:

@@ -171,3 +171,11 @@ def test_a_second_header_inside_the_journal(tmp_path):
     with pytest.raises(InputError, match="second session header") as err:
         SessionLog.resume(tmp_path, "P01")
     assert err.value.line == len(lines) + 1
+
+
+def test_an_empty_journal_left_by_an_older_failed_start_says_what_to_do(tmp_path, capsys):
+    (tmp_path / "P07.jsonl").write_bytes(b"")
+    assert main(["study", "--resume", "P07", "--sessions-dir", str(tmp_path)]) == 2
+    err = one_line(capsys)
+    assert "P07.jsonl: is empty" in err and "remove this file, then start P07 again" in err
+    assert (tmp_path / "P07.jsonl").read_bytes() == b""

@@ -206,3 +206,12 @@ def test_not_a_zip_at_all(tmp_path):
     path = tmp_path / "text.npz"
     path.write_bytes(b"hello" + struct.pack("<I", 0) * 10)
     refused(path, "not a policy file")
+
+
+def test_a_device_or_fifo_is_not_read(tmp_path):
+    import os
+
+    refused("/dev/zero", "not a regular file")
+    fifo = tmp_path / "p.npz"
+    os.mkfifo(fifo)
+    refused(fifo, "not a regular file")  # refused at once: nobody writes to it

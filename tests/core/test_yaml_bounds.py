@@ -25,12 +25,25 @@ BOMB = "a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
 MEASURE = r"""
 import json, resource, sys, time
 from pathlib import Path
+
+
+def peak_kib():
+    # VmHWM is this program's own peak; ru_maxrss would include the forking parent's (pytest's) size.
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
 from core.errors import InputError
 from core.sim.config import load_config
 from core.sim.layout import load_layout
 from core.study.config import load_study_config, apply_study_overrides, StudyConfig
 bomb = Path(sys.argv[1])
-rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+rss0 = peak_kib()
 out = {}
 t0 = time.perf_counter()
 for name, load in (("layout", load_layout), ("experiment", load_config), ("study", load_study_config),
@@ -41,8 +54,8 @@ for name, load in (("layout", load_layout), ("experiment", load_config), ("study
     except InputError as exc:
         out[name] = str(exc)
 out["seconds"] = time.perf_counter() - t0
-out["rss_growth_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0
-out["rss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out["rss_growth_kib"] = peak_kib() - rss0
+out["rss_kib"] = peak_kib()
 print(json.dumps(out))
 """
 
@@ -63,7 +76,7 @@ def test_an_alias_bomb_is_refused_in_well_under_a_second_and_100_mb(tmp_path):
         assert out[kind].startswith(f"{where}: YAML aliases (*a) are not allowed"), out
         assert len(out[kind]) < 300
     assert "accepted" not in out.values()
-    assert out["seconds"] < 0.5  # the four refusals together; measured, not slept
+    assert out["seconds"] < 0.5  # the four refusals together (wall clock of the child; about 0.01 s on 2 cores)
     assert out["rss_kib"] < 100 * 1024  # the whole child, interpreter and imports included
     assert out["rss_growth_kib"] < 10 * 1024  # what the four loads added on top
 
