@@ -138,7 +138,7 @@ def session_file(path: str | Path) -> str | None:
 
     path = Path(path)
     if path.name.endswith(".json") and path.with_name(path.name[:-5] + ".jsonl").is_file():
-        return f"a session record (its journal {path.name[:-5]}.jsonl is beside it)"
+        return f"a session record beside its journal {path.name[:-5]}.jsonl"
     try:
         st = os.stat(path)
     except (OSError, ValueError):
@@ -146,7 +146,7 @@ def session_file(path: str | Path) -> str | None:
     if not stat.S_ISREG(st.st_mode):
         return None
     if path.name.endswith(".jsonl"):
-        return "a session journal (*.jsonl)"
+        return "a session journal"
     try:
         with open(path, "rb") as fh:
             head = fh.read(_HEAD_BYTES)

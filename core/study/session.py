@@ -32,7 +32,7 @@ from core import __version__
 from core.errors import InputError, shown
 from core.files import json_default, parse_json, read_bounded, read_text, write_all, write_json
 from core.study.config import CONDITIONS, check_participant, study_config_from_dict
-from core.study.lock import SessionLock
+from core.study.lock import SessionLock, holder, lock_path
 from core.study.surveys import SCORE_TOLERANCE, TLX_SCALES, SurveyError, sus_record, tlx_record, validate_final_survey
 
 SCHEMA = 1
@@ -75,6 +75,10 @@ def check_new_session(sessions_dir: str | Path, participant: str) -> None:
     same file on a case-insensitive file system).
     """
     journal, record = session_paths(sessions_dir, participant)
+    who = holder(sessions_dir, participant)
+    if who is not None and who.pid != os.getpid():
+        raise InputError(lock_path(sessions_dir, participant), f"session {participant} is in use by {who.describe()}; "
+                         "only one process may write it at a time")
     for existing in (journal, record):
         if existing.exists() or existing.is_symlink():
             raise InputError(existing, f"session {participant} already exists; continue it with --resume {participant}")
