@@ -13,7 +13,7 @@ from core.study.config import check_participant
 from core.study.session import SessionLog
 from tui.cli import main
 
-from hardening_helpers import make_session
+from made_sessions import make_session
 
 
 def one_line(capsys) -> str:

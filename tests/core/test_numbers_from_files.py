@@ -11,7 +11,7 @@ from core.errors import InputError
 from core.study.session import SessionLog, read_journal
 from tui.cli import main
 
-from hardening_helpers import make_session
+from made_sessions import make_session
 
 HUGE = "1" + "0" * 400
 MARK = "__HUGE__"

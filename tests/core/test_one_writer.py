@@ -13,7 +13,7 @@ from core.study.lock import holder, lock_path
 from core.study.session import SessionLog, read_journal
 from tui.cli import main
 
-from hardening_helpers import child, make_session, new_log, play_round, snapshot, stop
+from made_sessions import child, make_session, new_log, play_round, snapshot, stop
 
 # A second process resumes P10 and plays on, holding the session until killed.
 RESUMER = """

@@ -10,7 +10,7 @@ from core.errors import InputError
 from core.files import session_file, write_output
 from tui.cli import main
 
-from hardening_helpers import make_session, snapshot
+from made_sessions import make_session, snapshot
 
 QUICK_EVAL = ["--envs", "2", "--episodes", "50"]
 

@@ -19,7 +19,7 @@ from core.sim.config import Settings, TrainConfig
 from core.sim.policyfile import load_policy, save_policy, train_policy
 from tui.cli import main
 
-from hardening_helpers import LAYOUT
+from made_sessions import LAYOUT
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from core.errors import InputError
 from core.study.lock import lock_path
 from core.study.session import SessionLog, SessionWriteError, load_session, read_journal
 
-from hardening_helpers import FINAL, SUS, TLX, new_log, play_round
+from made_sessions import FINAL, SUS, TLX, new_log, play_round
 
 REAL_WRITE, REAL_OPEN, REAL_FSYNC = os.write, os.open, os.fsync
 

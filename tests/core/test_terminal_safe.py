@@ -10,7 +10,7 @@ import pytest
 from core.errors import InputError
 from tui.cli import main
 
-from hardening_helpers import make_session
+from made_sessions import make_session
 
 NASTY = "\x1b[2J\x1b]0;owned\x07[/x][bold]"
 SURROGATE = "P\ud800x"

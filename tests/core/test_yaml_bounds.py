@@ -14,7 +14,7 @@ from core.sim.layout import load_layout
 from core.study.config import apply_study_overrides, load_study_config, StudyConfig
 from core.yamlio import MAX_DEPTH, MAX_NODES, load_yaml
 
-from hardening_helpers import env
+from made_sessions import env
 
 # The classic "billion laughs": nine levels of nine aliases, a few hundred bytes.
 BOMB = "a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
