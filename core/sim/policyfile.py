@@ -3,6 +3,15 @@
 The app (demo and study) runs on a Policy: its greedy actions, the four
 confidence maps, the ground-truth accuracy, and optimal actions for the
 simulated supervisor.
+
+File schema 2 adds optional members, so that a policy can go on learning
+(`core.sim.learn`): the training tables behind the confidence maps (visit
+counts, Welford mean/M2, the HUCB ring buffer; Q is the `q` array), the
+counts of the human labels learned from so far, and the learning history.
+Schema-1 files still load; without tables, a policy that was never updated
+gets them back by re-running its training, which is deterministic in its
+seed and settings (`policy_tables`). The hash covers the same arrays as in
+schema 1, so a policy trained today has the hash it had before.
 """
 
 from __future__ import annotations
@@ -26,12 +35,14 @@ from core.files import parse_json, write_output
 from core.sim.layout import HEADINGS, Layout, layout_from_dict
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
-from core.sim.train import train_batch
+from core.sim.train import TrainedTables, train_batch
 from core.sim.trigger import unconfident_states
-from core.sim.world import EnvSpec, World, draw_envs
+from core.sim.world import EnvSpec, World, env_for_seed  # env_for_seed: also importable from here
 
-POLICY_SCHEMA = 1
+POLICY_SCHEMA = 2
 _ARRAYS = ("q", "actions", "evaluable", "accurate", "optimal", "distance")
+_TABLES = ("visits", "w_n", "w_mean", "w_m2", "hist", "hist_n")
+"""Training tables saved as `tables_<name>` (schema 2, optional); Q is the policy's `q`."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,12 @@ class Policy:
     """Seed of the training run."""
     sha256: str = ""
     """Hash of the arrays and the layout (identifies the policy in session logs)."""
+    tables: TrainedTables | None = field(default=None, repr=False, compare=False)
+    """The training tables (a batch of one) the confidence maps come from; None if the file had none."""
+    label_counts: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(S, 3) human labels learned from so far, per state and action (None: never updated)."""
+    learning: dict | None = field(default=None, compare=False)
+    """History of the updates from handovers (method, labels, parent hash, seed, settings), or None."""
     _world: list = field(default_factory=list, repr=False, compare=False)
 
     def world(self) -> World:
@@ -97,14 +114,6 @@ def _digest(layout: Layout, env: EnvSpec, arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def env_for_seed(layout: Layout, seed: int) -> tuple[EnvSpec, np.random.Generator]:
-    """The environment a (layout, seed) pair trains on, and the Generator for the rest."""
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise InputError("--seed", f"must be a whole number >= 0, got {seed!r}")
-    env_rng, rest = np.random.default_rng(seed).spawn(2)
-    return draw_envs(layout, 1, env_rng)[0], rest
-
-
 def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
                  progress: Callable[[int, int], None] | None = None) -> Policy:
     """Train one environment of the layout and compute its confidence maps."""
@@ -113,6 +122,14 @@ def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
     train_rng, metric_rng = rng.spawn(2)
     world = World(layout)
     tables = train_batch(world, [env], settings, train_rng, progress=progress)
+    return policy_from_tables(layout, env, tables, settings, seed, metric_rng, world)
+
+
+def policy_from_tables(layout: Layout, env: EnvSpec, tables: TrainedTables, settings: Settings, seed: int,
+                       metric_rng: np.random.Generator, world: World | None = None,
+                       label_counts: np.ndarray | None = None, learning: dict | None = None) -> Policy:
+    """The Policy of one environment's tables: greedy actions, the four maps (recomputed), accuracy, optimal play."""
+    world = world or World(layout)
     scores = compute_scores(tables, settings, metric_rng)
     actions = greedy_actions(tables.q)
     evaluable = evaluable_masks(world, [env])
@@ -125,7 +142,24 @@ def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
     maps = {name: np.where(evaluable[0], sc[0], np.nan) for name, sc in scores.items()}
     digest = _digest(layout, env, {**arrays, **{f"score_{k}": v for k, v in maps.items()}})
     return Policy(layout=layout, env=env, scores=maps, settings=settings, seed=seed, sha256=digest,
-                  _world=[world], **arrays)
+                  tables=tables, label_counts=label_counts, learning=learning, _world=[world], **arrays)
+
+
+def policy_tables(policy: Policy, progress: Callable[[int, int], None] | None = None) -> TrainedTables:
+    """The policy's training tables: from its file, else by re-running its (deterministic) training.
+
+    A re-run must give the policy's own hash; an updated policy without its
+    tables cannot be rebuilt and is refused.
+    """
+    if policy.tables is not None:
+        return policy.tables
+    if policy.learning:
+        raise InputError("policy", "this updated policy carries no training tables and cannot be rebuilt from its seed")
+    again = train_policy(policy.layout, policy.seed, policy.settings, progress)
+    if again.sha256 != policy.sha256:
+        raise InputError("policy", f"re-running its training (seed {policy.seed}, {policy.episodes} episodes) gives "
+                         f"policy {again.sha256[:12]}, not {policy.sha256[:12]}: another version trained it")
+    return again.tables
 
 
 def save_policy(policy: Policy, path: str | Path) -> Path:
@@ -144,6 +178,13 @@ def save_policy(policy: Policy, path: str | Path) -> Path:
     }
     arrays = {name: getattr(policy, name) for name in _ARRAYS}
     arrays.update({f"score_{k}": v for k, v in policy.scores.items()})
+    if policy.tables is not None:
+        arrays.update({f"tables_{k}": getattr(policy.tables, k)[0] for k in _TABLES})
+        meta["training_steps"] = int(policy.tables.steps)
+    if policy.label_counts is not None:
+        arrays["label_counts"] = np.asarray(policy.label_counts, dtype=np.int64)
+    if policy.learning:
+        meta["learning"] = policy.learning
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -223,7 +264,7 @@ def _check_directory(path: Path, size: int) -> None:
     entries, cd_size = struct.unpack("<HI", tail[at + 10: at + 16])
     if entries > MAX_MEMBERS or cd_size > MAX_MEMBERS * 1024:
         raise InputError(path, f"lists {entries:,} members ({cd_size:,} bytes of directory); a policy file has "
-                         f"{len(_ARRAYS) + len(METRICS) + 1}; not a policy file")
+                         f"at most {len(_ARRAYS) + len(METRICS) + len(_TABLES) + 2}; not a policy file")
 
 
 def _cell(value, source: str, key: str, layout: Layout, optional: bool = False):
@@ -256,6 +297,8 @@ def _check_meta(meta, source: str) -> None:
             raise InputError(source, f"policy file is incomplete: meta has no {key!r}")
         if not ok(meta[key]):
             raise InputError(source, f"meta.{key} must be {kind}, got {shown(meta[key])}")
+    if meta.get("learning") is not None and not isinstance(meta["learning"], dict):
+        raise InputError(source, f"meta.learning must be an object, got {shown(meta['learning'])}")
 
 
 def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
@@ -341,7 +384,15 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
         arrays = {name: _read_member(zf, members[name], src, name, shape, kinds,
                                      int(np.prod(shape)) * 8 + 4096)
                   for name, (shape, kinds) in spec.items()}
+        optional = _optional_spec(S, settings.hucb.history)
+        present = [name for name in optional if name in members]
+        extra = {name: _read_member(zf, members[name], src, name, *optional[name],
+                                    int(np.prod(optional[name][0])) * 8 + 4096) for name in present}
     _check_arrays(arrays, world, env, src)
+    tables = _tables_of(extra, arrays["q"], meta, src)
+    counts = extra.get("label_counts")
+    if counts is not None and (counts < 0).any():
+        raise InputError(path, "member 'label_counts': counts must be >= 0")
     fields = {name: arrays[name].astype(np.bool_ if spec[name][1] == "b" else
                                         np.int64 if spec[name][1] == _INT_KINDS else np.float64, copy=False)
               for name in _ARRAYS}
@@ -350,7 +401,9 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
     if digest != meta["sha256"]:
         raise InputError(path, "meta.sha256 does not match the arrays (the file was damaged or edited)")
     return Policy(layout=layout or policy_layout, env=env, scores=scores, settings=settings,
-                  seed=int(meta["seed"]), sha256=digest, **fields)
+                  seed=int(meta["seed"]), sha256=digest, tables=tables,
+                  label_counts=None if counts is None else counts.astype(np.int64), learning=meta.get("learning") or None,
+                  **fields)
 
 
 def _check_arrays(arrays: dict[str, np.ndarray], world: World, env: EnvSpec, source: str) -> None:
@@ -376,6 +429,37 @@ def _check_arrays(arrays: dict[str, np.ndarray], world: World, env: EnvSpec, sou
         need(not (np.isnan(on).any() or np.isposinf(on).any()), f"score_{name}",
              "must be a number (or -inf) on every evaluable state")
         need(np.isnan(sc[~evaluable]).all(), f"score_{name}", "must be NaN off the evaluable states")
+
+
+def _optional_spec(n_states: int, history: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    """The optional members of schema 2: the training tables and the human-label counts."""
+    spec = {"tables_visits": ((n_states,), _INT_KINDS), "tables_w_n": ((n_states, 3), _INT_KINDS),
+            "tables_w_mean": ((n_states, 3), _FLOAT_KINDS), "tables_w_m2": ((n_states, 3), _FLOAT_KINDS),
+            "tables_hist": ((n_states, 3, history), _FLOAT_KINDS), "tables_hist_n": ((n_states, 3), _INT_KINDS)}
+    spec["label_counts"] = ((n_states, 3), _INT_KINDS)
+    return spec
+
+
+def _tables_of(extra: dict[str, np.ndarray], q: np.ndarray, meta: dict, source: str) -> TrainedTables | None:
+    """The optional training tables of a schema-2 file (None when absent); shapes and types are checked on reading."""
+    present = [k for k in _TABLES if f"tables_{k}" in extra]
+    if not present:
+        return None
+    if len(present) != len(_TABLES):
+        raise InputError(source, f"policy file's training tables are incomplete (missing "
+                         f"{', '.join('tables_' + k for k in _TABLES if k not in present)})")
+    t = {k: extra[f"tables_{k}"] for k in _TABLES}
+    ints = ("visits", "w_n", "hist_n")
+    for k in _TABLES:
+        bad = (t[k] < 0).any() if k in ints else not np.isfinite(t[k]).all()
+        if bad:
+            raise InputError(source, f"member 'tables_{k}': " + ("counts must be >= 0" if k in ints else
+                                                                 "values must be finite"))
+    steps = meta.get("training_steps", 0)
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
+        raise InputError(source, f"meta.training_steps must be a whole number >= 0, got {shown(steps)}")
+    return TrainedTables(q=q[None].astype(np.float64), steps=steps,
+                         **{k: v[None].astype(np.int64 if k in ints else np.float64) for k, v in t.items()})
 
 
 def cache_dir() -> Path:
