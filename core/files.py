@@ -120,7 +120,11 @@ def parse_json(text: str, source: str | Path, line: int | None = None, kind: str
 
 # ---- session files are never replaced by an output ---------------------------
 
+# The first bytes of a record as the session writer writes it (compact) or as json.tool pretty-prints it,
+# and of a journal's header line: anchored at the start, so a file that merely names these keys (a
+# codebook, a report) is not taken for a session file.
 _RECORD_START = re.compile(rb'^\s*\{\s*"schema"\s*:\s*\d+\s*,\s*"participant"\s*:')
+_JOURNAL_START = re.compile(rb'^\s*\{\s*"kind"\s*:\s*"header"\s*,')
 _HEAD_BYTES = 64 << 10
 
 
@@ -152,9 +156,9 @@ def session_file(path: str | Path) -> str | None:
             head = fh.read(_HEAD_BYTES)
     except OSError:
         return None
-    if b'"kind":"header"' in head.replace(b" ", b"") and b'"participant"' in head:
+    if _JOURNAL_START.match(head):
         return "a session journal"
-    if _RECORD_START.match(head) or (b'"participant"' in head and b'"condition_order"' in head):
+    if _RECORD_START.match(head):
         return "a session record"
     return None
 

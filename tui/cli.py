@@ -154,14 +154,43 @@ def interrupted() -> bool:
     return bool(_INTERRUPTED)
 
 
-def _sigint(signum, frame):
+_HOOKS: list = []
+"""What a running full-screen app asked to be called on a signal instead of a KeyboardInterrupt."""
+
+
+def push_signal_hook(hook) -> None:
+    """While a Textual app runs, a signal calls hook(signum) instead of raising KeyboardInterrupt.
+
+    An exception raised into the middle of an asyncio loop leaves half-closed
+    tasks that print tracebacks at exit; the app ends itself from inside its
+    own loop instead (the hook schedules that with ``call_soon_threadsafe``).
+    """
+    _HOOKS.append(hook)
+
+
+def pop_signal_hook(hook) -> None:
+    """Undo `push_signal_hook` (the app's loop has ended)."""
+    if hook in _HOOKS:
+        _HOOKS.remove(hook)
+
+
+def _signal(signum) -> None:
     _INTERRUPTED.append(signum)
+    if _HOOKS:
+        try:
+            _HOOKS[-1](signum)
+            return
+        except Exception:
+            pass  # the app is already gone: fall back to the interrupt
     raise KeyboardInterrupt
+
+
+def _sigint(signum, frame):
+    _signal(signum)
 
 
 def _hangup(signum, frame):
-    _INTERRUPTED.append(signum)
-    raise KeyboardInterrupt
+    _signal(signum)
 
 
 if __name__ == "__main__":

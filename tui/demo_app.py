@@ -95,6 +95,7 @@ class DemoApp(App):
         self._last = time.monotonic()
         self._timer = None
         self._stopping = False
+        self._signal_hook = None
         self.sub_title = f"{printable(layout.name)} · seed {seed} · controller {printable(controller)}"
 
     # -- composition ----------------------------------------------------------
@@ -110,6 +111,7 @@ class DemoApp(App):
         yield Footer()
 
     def on_mount(self) -> None:
+        self._hook_signals()
         if self.policy is None:
             self.train()
         else:
@@ -139,6 +141,37 @@ class DemoApp(App):
 
     def on_unmount(self) -> None:
         self._stopping = True  # a training thread still running stops at its next progress report
+        self.unhook_signals()
+
+    def _hook_signals(self) -> None:
+        """SIGINT, SIGHUP and SIGTERM end the app from inside its own loop (see `tui.cli.push_signal_hook`)."""
+        import asyncio
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is None or self._signal_hook is not None:
+            return
+        loop = asyncio.get_running_loop()
+
+        def hook(signum: int) -> None:
+            loop.call_soon_threadsafe(self._on_signal, signum)
+
+        self._signal_hook = hook
+        cli.push_signal_hook(hook)
+
+    def unhook_signals(self) -> None:
+        """Signals raise KeyboardInterrupt again (the app's loop has ended); idempotent."""
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is not None and self._signal_hook is not None:
+            cli.pop_signal_hook(self._signal_hook)
+        self._signal_hook = None
+
+    def _on_signal(self, signum: int) -> None:
+        self._stopping = True
+        self.exit_message = "handover: interrupted"
+        self.exit(130, return_code=130)
 
     def _fail(self, error: str) -> None:
         self.exit_message = f"handover: error: {error}"

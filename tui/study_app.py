@@ -146,6 +146,9 @@ class StudyApp(App[int]):
             log.hint = resume_hint(participant, sessions_dir)
         self.resumed = log is not None
         self._stopping = False
+        self._signal_hook = None
+        self.signalled: int | None = None
+        """The signal (SIGINT, SIGHUP, SIGTERM) that ended the app, if one did."""
         self.clock = clock
         self.autotick = autotick
         self.log_options = dict(log_options or {})
@@ -166,6 +169,7 @@ class StudyApp(App[int]):
     # ---- start and policy ---------------------------------------------
 
     def on_mount(self) -> None:
+        self._hook_signals()
         resume_text = None
         if self.session is not None:
             resume_text = step_text(self.session.pending)
@@ -470,8 +474,42 @@ class StudyApp(App[int]):
         )
         self.exit(1, return_code=1)
 
+    def _hook_signals(self) -> None:
+        """SIGINT, SIGHUP and SIGTERM end the app from inside its own loop (see `tui.cli.push_signal_hook`)."""
+        import asyncio
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is None or self._signal_hook is not None:
+            return
+        loop = asyncio.get_running_loop()
+
+        def hook(signum: int) -> None:
+            loop.call_soon_threadsafe(self._on_signal, signum)
+
+        self._signal_hook = hook
+        cli.push_signal_hook(hook)
+
+    def unhook_signals(self) -> None:
+        """Signals raise KeyboardInterrupt again (the app's loop has ended); idempotent."""
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is not None and self._signal_hook is not None:
+            cli.pop_signal_hook(self._signal_hook)
+        self._signal_hook = None
+
+    def _on_signal(self, signum: int) -> None:
+        # A closed terminal or SIGTERM: close the journal (a round in progress is marked for replay) and leave.
+        self.signalled = signum
+        self.stop_work()
+        if self.session is not None and self.stage != "end":
+            self.session.close()
+        self.exit(130, return_code=130)
+
     def on_unmount(self) -> None:
         # The app can also end through an exception or a signal: never leave the journal open.
+        self.unhook_signals()
         self._stopping = True
         if self.session is not None and self.stage != "end":
             self.session.close()

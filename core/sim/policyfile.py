@@ -214,7 +214,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, source: str, name: 
     """One .npy member, its header checked (shape, dtype, declared size) before a byte of data is read."""
     from numpy.lib import format as npy
 
-    where = f"member {name!r}"
+    where = f"member {name!r}" + (" (training tables)" if name.startswith("tables_") else "")
     if info.file_size > max_bytes:
         raise InputError(source, f"{where} declares {info.file_size:,} bytes; a policy of this layout needs at most "
                          f"{max_bytes:,}; not a policy file")
@@ -386,6 +386,10 @@ def load_policy(path: str | Path, layout: Layout | None = None) -> Policy:
                   for name, (shape, kinds) in spec.items()}
         optional = _optional_spec(S, settings.hucb.history)
         present = [name for name in optional if name in members]
+        tables = [k for k in _TABLES if f"tables_{k}" in members]
+        if tables and len(tables) != len(_TABLES):
+            raise InputError(path, f"policy file's training tables are incomplete (missing "
+                             f"{', '.join('tables_' + k for k in _TABLES if k not in tables)})")
         extra = {name: _read_member(zf, members[name], src, name, *optional[name],
                                     int(np.prod(optional[name][0])) * 8 + 4096) for name in present}
     _check_arrays(arrays, world, env, src)

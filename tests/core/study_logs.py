@@ -67,6 +67,7 @@ def write_session(folder: Path, participant: str, stage: str = "complete", pilot
     if stage == "crash_in_round_1":
         play_round(log, 0, crash_at=2.0)
         log._fh.close()  # the process died: no close entry
+        log.lock.release()  # and the kernel dropped its lock
         return log
     play_round(log, 0)
     log.record_surveys(0, TLX, SUS)
@@ -76,6 +77,7 @@ def write_session(folder: Path, participant: str, stage: str = "complete", pilot
     if stage == "crash_in_round_2":
         play_round(log, 1, seed=1, crash_at=2.0)
         log._fh.close()
+        log.lock.release()
         return log
     play_round(log, 1, seed=1)
     log.record_surveys(1, {**TLX, "mental": 80}, [5, 1] * 5)

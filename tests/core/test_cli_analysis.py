@@ -105,7 +105,7 @@ def test_integer_of_thousands_of_digits_is_a_refusal_not_a_crash(tmp_path, capsy
     log = json.dumps(make_log("P01")).replace('"targets_found": 24', '"targets_found": 1' + "0" * 5000, 1)
     bad = tmp_path / "huge.json"
     bad.write_text(log)
-    with pytest.raises(InputError, match="huge.json: not a usable session log"):
+    with pytest.raises(InputError, match=r"huge.json(:\d+)?: not a usable session log"):
         analysis.load_session(bad)
     assert main(["analyze", str(bad)]) == 2
     one_line_error(capsys.readouterr().err, str(bad))

@@ -85,6 +85,7 @@ def run(args) -> int:
         app.run()
     finally:
         app._stopping = True  # a training thread still running stops at its next progress report
+        app.unhook_signals()
     message = getattr(app, "exit_message", None)
     if message:
         import sys

@@ -171,11 +171,7 @@ def run(args) -> int:
 
     from ..study_app import resume_hint
 
-    app = build_app(args)
-    try:
-        app.run()
-    except KeyboardInterrupt:
-        # A closed terminal (SIGHUP) or SIGTERM arrives here; the journal already holds every event.
+    def interrupted() -> int:
         app.stop_work()
         if app.session is None:
             print("handover: interrupted before the session started; nothing was recorded", file=sys.stderr)
@@ -184,11 +180,21 @@ def run(args) -> int:
         print(f"handover: interrupted; resume with: {printable(resume_hint(app.participant, app.sessions_dir))}",
               file=sys.stderr)
         return 130
+
+    app = build_app(args)
+    try:
+        app.run()
+    except KeyboardInterrupt:
+        # A signal outside the app's own loop (it handles SIGHUP and SIGTERM itself while it runs).
+        return interrupted()
     finally:
+        app.unhook_signals()
         app.stop_work()
         if app.session is not None:
             app.session.close()
         app.release_lock()
+    if app.signalled:
+        return interrupted()
     if app.exit_message:
         print(printable(app.exit_message), file=sys.stderr if app.return_code else sys.stdout)
     return int(app.return_code or 0)
