@@ -42,6 +42,9 @@ def commands(target, folder):
         ["evaluate", *QUICK_EVAL, "--out", str(target)],
         ["evaluate", *QUICK_EVAL, "--plot", str(target)],
         ["train", "--episodes", "50", "--out", str(target)],
+        ["learn", str(folder), "--out", str(target)],
+        ["lifelong", "--envs", "1", "--sessions", "1", "--episodes", "50", "--out", str(target)],
+        ["lifelong", "--envs", "1", "--sessions", "1", "--episodes", "50", "--plot", str(target)],
     ]
 
 
