@@ -132,6 +132,16 @@ def _run(args) -> int:
         return _interrupted()
     except BrokenPipeError:
         return 1
+    except OSError as exc:
+        # The file system refused a path the user gave (a name too long, a link loop, a permission):
+        # a fault of the input, named in one line, wherever it was met.
+        if _INTERRUPTED or _caused_by_interrupt(exc):
+            return _interrupted()
+        if os.environ.get("HANDOVER_DEBUG"):
+            raise
+        source = exc.filename if exc.filename is not None else None
+        print(f"handover: error: {InputError(source, exc.strerror or str(exc))}", file=sys.stderr)
+        return 2
     except Exception as exc:  # a bug: say so in one line; the traceback on request
         if _INTERRUPTED or _caused_by_interrupt(exc):
             return _interrupted()

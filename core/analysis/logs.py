@@ -192,7 +192,12 @@ def collect_files(paths: list[str | Path], problems: list[InputError] | None = N
         elif p.is_file():
             out.append(p)
         elif p.is_symlink() and not p.exists():
-            raise InputError(p, "dangling symbolic link (its target does not exist)")
+            try:
+                os.stat(p)
+                loop = False
+            except OSError as exc:
+                loop = exc.errno == errno.ELOOP
+            raise InputError(p, "symbolic link loop" if loop else "dangling symbolic link (its target does not exist)")
         elif p.exists():
             raise InputError(p, "not a regular file or directory")
         else:

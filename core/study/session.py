@@ -85,6 +85,12 @@ def check_new_session(sessions_dir: str | Path, participant: str) -> None:
     folder = Path(sessions_dir)
     if folder.is_dir():
         for existing in sorted(folder.iterdir()):
+            other = existing.name[1:-5] if existing.name.startswith(".") and existing.name.endswith(".lock") else None
+            if other and other != participant and other.lower() == participant.lower():
+                who = holder(folder, other)
+                if who is not None and who.pid != os.getpid():
+                    raise InputError(existing, f"session {other} is in use by {who.describe()} and differs from "
+                                               f"{participant} only in case; pick another id")
             if existing.suffix in (".json", ".jsonl") and existing.stem != participant \
                     and existing.stem.lower() == participant.lower():
                 raise InputError(existing, f"session {existing.stem} already exists and differs from {participant} "

@@ -179,3 +179,25 @@ def test_an_empty_journal_left_by_an_older_failed_start_says_what_to_do(tmp_path
     err = one_line(capsys)
     assert "P07.jsonl: is empty" in err and "remove this file, then start P07 again" in err
     assert (tmp_path / "P07.jsonl").read_bytes() == b""
+
+
+@pytest.mark.parametrize("argv", [
+    ["study", "--participant", "P01", "--set", "layout=" + "a" * 5000],
+    ["evaluate", "--layout", "a" * 5000],
+    ["analyze", "a" * 5000],
+    ["layouts", "check", "b/" * 3000],
+    ["demo", "--policy", "c" * 5000],
+], ids=["study layout", "evaluate layout", "analyze path", "layouts path", "demo policy"])
+def test_a_path_the_file_system_refuses_is_one_line(tmp_path, capsys, argv):
+    if argv[0] == "study":
+        argv = [*argv, "--sessions-dir", str(tmp_path / "s")]
+    assert main(argv) == 2
+    err = one_line(capsys)
+    assert err.startswith("handover: error: ") and len(err) < 700
+
+
+def test_a_link_loop_given_by_name(tmp_path, capsys):
+    (tmp_path / "a.json").symlink_to(tmp_path / "b.json")
+    (tmp_path / "b.json").symlink_to(tmp_path / "a.json")
+    assert main(["analyze", str(tmp_path / "a.json")]) == 2
+    assert "symbolic link loop" in one_line(capsys)

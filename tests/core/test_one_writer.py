@@ -125,3 +125,13 @@ def test_the_lock_is_released_on_every_exit_path_of_create(tmp_path):
     with pytest.raises(InputError, match="already exists"):
         new_log(tmp_path, "P03")
     assert holder(tmp_path, "P03") is None and not lock_path(tmp_path, "P03").exists()
+
+
+def test_an_id_differing_only_in_case_from_a_running_one_is_refused(tmp_path, capsys):
+    proc = child(STARTER, str(tmp_path))  # P11 held, its journal not yet written (still training)
+    try:
+        assert main(["study", "--participant", "p11", "--sessions-dir", str(tmp_path)]) == 2
+        err = one_line(capsys)
+        assert f"session P11 is in use by pid {proc.pid}" in err and "only in case" in err
+    finally:
+        stop(proc)
