@@ -8,6 +8,8 @@ from textual.containers import Center, Vertical
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 
+from ..safe import plain
+
 COLUMNS = (
     ("round", "Round"),
     ("condition", "Condition"),
@@ -60,7 +62,8 @@ class EndScreen(Screen[None]):
                 yield Static("[b]Thank you! The session is complete.[/b]", classes="box-title")
                 yield DataTable(id="end-table", show_cursor=False, zebra_stripes=True)
                 yield Static(
-                    f"Session log: {self.log_path}" + ("  (pilot)" if self.pilot else ""), id="end-path"
+                    f"Session log: {plain(self.log_path)}" + ("  (pilot)" if self.pilot else ""), id="end-path",
+                    markup=False,  # a path is shown as written, never read as markup
                 )
                 yield Static("Press q to quit.", classes="hint")
         yield Footer()
