@@ -28,6 +28,7 @@ from core.sim.metrics import METRICS
 from core.study.round import RoundConfig, RoundEngine
 from core.sim.trigger import DEFAULT_FRACTION
 
+from .themes import ThemedApp
 from .widgets.supervision import SupervisionView
 
 FRACTION_STEP = 0.05
@@ -39,7 +40,7 @@ class _Stopped(Exception):
     """The app is ending: the training thread stops at its next progress report."""
 
 
-class DemoApp(App):
+class DemoApp(ThemedApp, App):
     """The robot, its confidence maps and the card board, live."""
 
     CSS_PATH = ["widgets/widgets.tcss", "app.tcss"]
@@ -69,8 +70,10 @@ class DemoApp(App):
         mono: bool = False,
         card_pairs: int = 8,
         alarm_beeps: int = 3,
+        theme: str | None = None,
     ) -> None:
         super().__init__()
+        self.setup_themes(theme)
         self.maze = layout
         self.seed = int(seed)
         self.controller_name = controller
@@ -278,7 +281,8 @@ class DemoApp(App):
 
     @on(SupervisionView.SizeChecked)
     def _size_checked(self) -> None:
-        self.refresh_bindings()
+        if self.screen_stack:  # the message can arrive while the app is closing
+            self.refresh_bindings()
 
     def _update_note(self) -> None:
         if self.view is None:

@@ -162,7 +162,9 @@ def run(args) -> int:
         figures = write_figures(report, args.plots)
     print_report(console, report, loaded)
     from ..safe import markup
+    from ._charts import means_chart
 
+    console.print(means_chart(report))
     if args.out:
         console.print(f"report: {markup(args.out)}", highlight=False, soft_wrap=True)
     if args.plots:
