@@ -21,10 +21,10 @@ def register(sub) -> None:
 
 
 def safe(text) -> str:
-    """Text from a file for the terminal: control characters escaped (never cut short here)."""
-    from core.errors import excerpt
+    """Text from a file for the terminal (`tui.safe.plain`; None shows as nothing)."""
+    from ..safe import plain
 
-    return excerpt("" if text is None else str(text), 10_000)
+    return plain("" if text is None else text)
 
 
 def _date(iso: str | None) -> str:
