@@ -189,12 +189,18 @@ def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> Stud
     return study_config_from_dict(parse_overrides(overrides, depth=1), "--set", base=cfg)
 
 
+def layout_source(config_path: str | Path | None, overrides: list[str] | None) -> str | Path | None:
+    """What a missing layout is blamed on: `--set` when an override named it, else the config file."""
+    keys = {str(item).partition("=")[0].strip() for item in overrides or []}
+    return "--set" if "layout" in keys else config_path
+
+
 def check_participant(participant: str, flag: str = "--participant") -> str:
     """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
     if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):
         raise InputError(
             flag,
-            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",
+            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {shown(participant)}",
         )
     return participant
 
@@ -211,10 +217,10 @@ def condition_order(participant_id: str, order: str = "counterbalanced") -> list
     if order == "human-first":
         return ["human", "robot"]
     if order != "counterbalanced":
-        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {order!r}")
+        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {shown(order)}")
     digits = "".join(ch for ch in participant_id if ch.isdigit())
     if not digits:
         raise InputError(
-            "--participant", f"participant id {participant_id!r} has no number to counterbalance by; give the order explicitly"
+            "--participant", f"participant id {shown(participant_id)} has no number to counterbalance by; give the order explicitly"
         )
     return ["robot", "human"] if int(digits) % 2 == 1 else ["human", "robot"]

@@ -96,7 +96,11 @@ def run(args) -> int:
         theme=args.theme,
         learn_method=args.learn_method,
     )
-    app.run()
+    try:
+        app.run()
+    finally:
+        app._stopping = True  # a training thread still running stops at its next progress report
+        app.unhook_signals()
     message = getattr(app, "exit_message", None)
     if message:
         import sys
