@@ -489,7 +489,7 @@ class StudyApp(ThemedApp, App[int]):
     def _round_policy_ready(self, message: RoundPolicyReady) -> None:
         for run in message.chain:
             self.round_policies[run.index] = run
-        if self.session is not None and self.session.pending == ("round", message.index):
+        if self.stage == "learning" and self.session is not None and self.session.pending == ("round", message.index):
             self._play_round(message.index)
 
     # ---- pieces -------------------------------------------------------
