@@ -26,7 +26,7 @@ from textual.binding import Binding
 from textual.message import Message
 
 from core.study.controllers import make_controller
-from core.errors import InputError, printable
+from core.errors import InputError, excerpt, printable
 from core.study.round import RoundEngine
 from core.study.cards import CardGame
 from core.study.session import SessionLog, SessionWriteError
@@ -482,6 +482,12 @@ class StudyApp(ThemedApp, App[int]):
             chain = round_policies(self.policy, self.config, rounds, index, source)
         except InputError as exc:
             self.post_message(self.PolicyFailed(str(exc)))
+            return
+        except Exception as exc:  # a bug must not take the session down with it: it stays resumable
+            text = excerpt(f"{type(exc).__name__}: {exc}", 200)
+            self.post_message(self.PolicyFailed(
+                f"{source}: internal error while learning between rounds ({text}); every round so far is kept. "
+                f"Resume with: {resume_hint(self.participant, self.sessions_dir)}"))
             return
         self.post_message(self.RoundPolicyReady(index, chain))
 
