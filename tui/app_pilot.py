@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -58,6 +59,8 @@ LOOP_TURNS = 30
 """Bare turns of the event loop (`asyncio.sleep(0)`) to wait for a key's effect before anything slower."""
 FAST_TURNS = 4
 """Quick turns of the app's message loop (`Pilot.pause(0)`) before waiting for it to be idle."""
+LEARNING_WAIT_S = 600.0
+"""Longest wait for the app to learn the next round's policy (learning between rounds)."""
 IDLE_WAITS = 5
 """Pilot's idle waits (`Pilot.pause()`, 20 ms and more each) before a key counts as without effect."""
 
@@ -379,6 +382,7 @@ class ParticipantDriver:
 
         name = f"round {index + 1} ({r.condition}-initiated)"
         self.round_index = index
+        await self._learning_done()
         await self.wait_for(ReadyScreen, f"get-ready screen of round {index + 1}")
         self.clock.t = 0.0  # the round's clock starts at 0 with this Enter
         await self.press("enter", None, "the round to start")
@@ -387,7 +391,8 @@ class ParticipantDriver:
             raise self.fail("enter", f"started {screen.condition!r}, expected the {r.condition!r} round")
         await self._round_rendered(screen)
         engine, cards = screen.engine, screen.cards
-        b = RoundBehaviour(engine, cards, r.condition, self.p, self.policy.accurate, self.policy.optimal,
+        # The round's own policy: with learning between rounds, round 2 runs the one learned from round 1.
+        b = RoundBehaviour(engine, cards, r.condition, self.p, screen.policy.accurate, screen.policy.optimal,
                            r.behave_rng, float(self.cfg.round_s))
         seen = [0]
 
@@ -418,6 +423,15 @@ class ParticipantDriver:
             last_render = t
         exp = b.finish()
         return exp
+
+    async def _learning_done(self) -> None:
+        """With learning between rounds the app learns the next round's policy in a thread first: wait for it."""
+        t0 = time.monotonic()
+        while self.app.stage == "learning" and self.app.is_running:
+            if time.monotonic() - t0 > LEARNING_WAIT_S:
+                raise self.fail(None, f"the next round's policy was not ready after {LEARNING_WAIT_S:g} s")
+            await self.pilot.pause(0.05)
+            self._crashed(None)
 
     async def _carry_out(self, screen, act: Act, answering: bool) -> None:
         engine = screen.engine
@@ -609,48 +623,33 @@ def run_app_participant(k: int, n: int, policy: Any, cfg: Any, seed: int, sessio
     return ParticipantDriver(k, n, policy, cfg, seed, sessions_dir, size).run()
 
 
-def check_pilot_folder(n: int, sessions_dir: str | Path) -> None:
-    """Refuse a folder holding any of the n simulated participants (at any id width), as the engine pilot does."""
-    from core.study.session import check_new_session
-
-    folder = Path(sessions_dir)
-    clash = []
-    for pid in (participant_id(k, n) for k in range(1, n + 1)):
-        try:
-            check_new_session(folder, pid)
-        except InputError:
-            clash.append(pid)
-    if not clash and folder.is_dir():
-        numbered = re.compile(r"SIM(\d+)\.jsonl?")
-        clash = sorted({q.stem for q in folder.iterdir()
-                        if (m := numbered.fullmatch(q.name)) and 1 <= int(m.group(1)) <= n})
-    if clash:
-        raise InputError(folder, f"already holds session {clash[0]}"
-                         f"{f' and {len(clash) - 1} more' if len(clash) > 1 else ''}; pilot sessions are never "
-                         "overwritten, use another --sessions-dir")
-
-
 def run_app_pilot(n: int, policy: Any, cfg: Any, seed: int, sessions_dir: str | Path,
                   size: tuple[int, int] = DEFAULT_SIZE,
                   progress: Callable[[int, int], None] | None = None) -> list[PilotResult]:
     """n participants through the real app, one after the other."""
+    from core.analysis.pilot import _check_pilot_folder, lock_pilot_folder
+
+    # As the engine-level pilot: the folder held for the run, no simulated participant written twice.
+    with lock_pilot_folder(sessions_dir):
+        _check_pilot_folder(n, sessions_dir)
+        return [_app_participant(k, n, policy, cfg, seed, sessions_dir, size, progress) for k in range(1, n + 1)]
+
+
+def _app_participant(k, n, policy, cfg, seed, sessions_dir, size, progress) -> PilotResult:
     from core.study.session import session_paths
 
-    check_pilot_folder(n, sessions_dir)
-    out = []
-    for k in range(1, n + 1):
-        try:
-            out.append(run_app_participant(k, n, policy, cfg, seed, sessions_dir, size))
-        except AppPilotError as exc:
-            journal = session_paths(sessions_dir, exc.participant)[0]
-            if not journal.exists():
-                raise
-            # The unfinished log shows what the participant met up to the failure.
-            raise AppPilotError(exc.participant, exc.screen, exc.key, f"{exc.detail}; the unfinished log stays in "
-                                f"{journal}, run again into another --sessions-dir") from None
-        if progress is not None:
-            progress(k, n)
-    return out
+    try:
+        result = run_app_participant(k, n, policy, cfg, seed, sessions_dir, size)
+    except AppPilotError as exc:
+        journal = session_paths(sessions_dir, exc.participant)[0]
+        if not journal.exists():
+            raise
+        # The unfinished log shows what the participant met up to the failure.
+        raise AppPilotError(exc.participant, exc.screen, exc.key, f"{exc.detail}; the unfinished log stays in "
+                            f"{journal}, run again into another --sessions-dir") from None
+    if progress is not None:
+        progress(k, n)
+    return result
 
 
 CARD_EVENTS = ("card_", "board_")

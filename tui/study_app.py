@@ -21,14 +21,15 @@ from typing import Any, Callable
 import numpy as np
 from textual import on, work
 from textual.app import App
+from textual.worker import get_current_worker
 from textual.binding import Binding
 from textual.message import Message
 
 from core.study.controllers import make_controller
-from core.errors import InputError
+from core.errors import InputError, excerpt, printable
 from core.study.round import RoundEngine
 from core.study.cards import CardGame
-from core.study.session import SessionLog
+from core.study.session import SessionLog, SessionWriteError
 
 from .screens.end import EndScreen
 from .screens.final_survey import FinalSurveyScreen
@@ -51,10 +52,14 @@ PRACTICE_INDEX = 100
 
 
 def resume_hint(participant: str, sessions_dir: str | Path) -> str:
-    """The command that continues a session."""
+    """The command that continues a session (control characters of the folder name escaped)."""
     folder = str(sessions_dir)
-    extra = "" if folder in ("sessions", "sessions/") else f" --sessions-dir {folder}"
+    extra = "" if folder in ("sessions", "sessions/") else f" --sessions-dir {printable(folder)}"
     return f"handover study --resume {participant}{extra}"
+
+
+class TrainingStopped(Exception):
+    """The app is ending: the training thread stops at its next progress report."""
 
 
 def step_text(step: tuple) -> str:
@@ -115,6 +120,20 @@ class StudyApp(ThemedApp, App[int]):
 
         error: str
 
+    @dataclass
+    class RoundPolicyReady(Message):
+        """The policies of the rounds up to `index` are rebuilt (learning between rounds)."""
+
+        index: int
+        chain: list
+        """RoundPolicy of rounds 0..index (`core.study.learning.round_policies`)."""
+
+    @dataclass
+    class SessionFailed(Message):
+        """The session log could not write (full disk, read-only folder): the one-line error."""
+
+        error: str
+
     def __init__(
         self,
         *,
@@ -128,6 +147,7 @@ class StudyApp(ThemedApp, App[int]):
         policy: Any = None,
         load_policy: Callable[[Callable[[int, int], None]], Any] | None = None,
         log: SessionLog | None = None,
+        session_lock: Any = None,
         clock: Callable[[], float] = time.monotonic,
         autotick: bool = True,
         log_options: dict | None = None,
@@ -148,7 +168,16 @@ class StudyApp(ThemedApp, App[int]):
         self.load_policy = load_policy
         self.session: SessionLog | None = log
         """The session log; created once the policy is ready (its hash goes in the header)."""
+        self.session_lock = session_lock
+        """The hold on a new session's id taken before the app started (`core.study.lock`); the log takes it over."""
+        if log is not None:
+            log.on_fault = self._session_fault
+            log.hint = resume_hint(participant, sessions_dir)
         self.resumed = log is not None
+        self._stopping = False
+        self._signal_hook = None
+        self.signalled: int | None = None
+        """The signal (SIGINT, SIGHUP, SIGTERM) that ended the app, if one did."""
         self.clock = clock
         self.autotick = autotick
         self.log_options = dict(log_options or {})
@@ -168,18 +197,26 @@ class StudyApp(ThemedApp, App[int]):
         self._start: StartScreen | None = None
         self._quit_armed_at: float | None = None
         """Clock time of the first Ctrl+Q of a pair, or None."""
+        self.round_policies: dict[int, Any] = {}
+        """Round index -> the RoundPolicy it runs (`core.study.learning`), once known."""
 
     # ---- start and policy ---------------------------------------------
 
     def on_mount(self) -> None:
+        self._hook_signals()
         resume_text = None
         if self.session is not None:
             resume_text = step_text(self.session.pending)
+        from rich.markup import escape
+
         details = [
             f"[b]Rounds[/b]  {self.config.round_s:g} s each; robot acts {self.config.action_rate_hz:g}/s; "
             f"metric {self.config.metric}, flagged fraction {self.config.handover_fraction:g}",
-            f"[b]Layout[/b]  {self.layout_.name}; seed {self.config.seed}",
+            f"[b]Layout[/b]  {escape(printable(self.layout_.name))}; seed {self.config.seed}",
         ]
+        if getattr(self.config, "learn_between_rounds", None):
+            details.append(f"[b]Learning[/b]  between rounds ({self.config.learn_between_rounds}): round 2 runs the "
+                           "policy updated from round 1's human actions")
         self._start = StartScreen(
             self.participant,
             self.condition_order,
@@ -200,8 +237,13 @@ class StudyApp(ThemedApp, App[int]):
     @work(thread=True, exclusive=True, group="policy")
     def _train(self) -> None:
         last = [-1]
+        worker = get_current_worker()
 
         def progress(done: int, total: int) -> None:
+            # Training must stop with the app (a closed terminal, SIGTERM, Ctrl+Q):
+            # raising here ends the training loop at its next chunk of episodes.
+            if self._stopping or worker.is_cancelled or _signalled():
+                raise TrainingStopped
             percent = int(100 * done / max(total, 1))
             if percent != last[0]:
                 last[0] = percent
@@ -209,6 +251,8 @@ class StudyApp(ThemedApp, App[int]):
 
         try:
             policy = self.load_policy(progress)
+        except TrainingStopped:
+            return
         except InputError as exc:
             self.post_message(self.PolicyFailed(str(exc)))
             return
@@ -229,10 +273,20 @@ class StudyApp(ThemedApp, App[int]):
     def _failed(self, message: PolicyFailed) -> None:
         self._fail(message.error)
 
+    @on(SessionFailed)
+    def _session_failed(self, message: SessionFailed) -> None:
+        self._fail(message.error)
+
+    def _session_fault(self, error: SessionWriteError) -> None:
+        # Called by the session log from whichever thread met the fault; a message is thread-safe.
+        self.post_message(self.SessionFailed(str(error)))
+
     def _policy_ready(self, policy: Any) -> None:
         self.policy = policy
         try:
             if self.session is None:
+                options = {"lock": self.session_lock, "on_fault": self._session_fault,
+                           "hint": resume_hint(self.participant, self.sessions_dir), **self.log_options}
                 self.session = SessionLog.create(
                     self.sessions_dir,
                     self.participant,
@@ -241,7 +295,7 @@ class StudyApp(ThemedApp, App[int]):
                     policy.info(),
                     self.condition_order,
                     pilot=self.pilot,
-                    **self.log_options,
+                    **options,
                 )
             else:
                 logged = (self.session.data.get("policy") or {}).get("sha256")
@@ -255,13 +309,31 @@ class StudyApp(ThemedApp, App[int]):
             self._fail(str(exc))
             return
         if self._start is not None:
-            self._start.set_status(f"Policy ready (accuracy {policy.accuracy:.1%}). Log: {self.session.json_path}", ready=True)
+            from rich.markup import escape
+
+            log = escape(printable(self.session.json_path))
+            self._start.set_status(f"Policy ready (accuracy {policy.accuracy:.1%}). Log: {log}", ready=True)
 
     def _fail(self, error: str) -> None:
-        self.exit_message = f"handover: error: {error}"
+        if self.return_code == 2 and self.exit_message:
+            return  # the first fault is the one to report
+        self.exit_message = f"handover: error: {printable(error)}"
         if self.session is not None:
             self.session.close()
         self.exit(2, return_code=2)
+
+    def stop_work(self) -> None:
+        """End the training thread at its next progress report (the app is ending)."""
+        self._stopping = True
+        try:
+            self.workers.cancel_all()
+        except Exception:
+            pass
+
+    def release_lock(self) -> None:
+        """Let go of the session's id if no session log took the lock over (idempotent)."""
+        if self.session_lock is not None:
+            self.session_lock.release()
 
     # ---- the flow -----------------------------------------------------
 
@@ -320,6 +392,9 @@ class StudyApp(ThemedApp, App[int]):
             self._finish()
 
     def _play_round(self, index: int) -> None:
+        if self._round_policy(index) is None:
+            self._prepare_round_policy(index)
+            return
         # The clock starts only when the participant says so, not while they read.
         self.stage = "ready"
         condition = self.condition_order[index]
@@ -329,13 +404,14 @@ class StudyApp(ThemedApp, App[int]):
     def _start_round(self, index: int) -> None:
         self.stage = "round"
         condition = self.condition_order[index]
-        engine = self._engine(condition, index, practice=False, on_event=self.session.event)
+        run = self._round_policy(index)
+        engine = self._engine(condition, index, practice=False, on_event=self.session.event, policy=run.policy)
         cards = CardGame(
             self.config.card_pairs, self._rng(STREAM_CARDS, index), self.config.card_flip_back_s, on_event=self.session.event
         )
-        self.session.start_round(index, condition, engine.controller)
+        self.session.start_round(index, condition, engine.controller, fields=run.log_fields())
         title = f"Round {index + 1} of {len(self.condition_order)}"
-        screen = RoundScreen(engine, cards, self.policy, title=title, condition=condition, **self._screen_options())
+        screen = RoundScreen(engine, cards, run.policy, title=title, condition=condition, **self._screen_options())
         self.push_screen(screen, lambda result: self._after_round(index, result))
 
     def _after_round(self, index: int, result: RoundResult | None) -> None:
@@ -377,22 +453,68 @@ class StudyApp(ThemedApp, App[int]):
         self.exit_message = f"session {self.participant} complete: {path}"
         self.push_screen(EndScreen(self.session.data["rounds"], str(path), pilot=self.pilot))
 
+    # ---- learning between rounds -----------------------------------------
+
+    def _round_policy(self, index: int) -> Any:
+        """The RoundPolicy of round `index`, or None while it is still to be learned."""
+        from core.study.learning import RoundPolicy, first_round_policy, learning_on
+
+        if index not in self.round_policies:
+            if index == 0:
+                self.round_policies[0] = first_round_policy(self.policy, self.config)
+            elif not learning_on(self.config):
+                self.round_policies[index] = RoundPolicy(index, self.policy)
+        return self.round_policies.get(index)
+
+    def _prepare_round_policy(self, index: int) -> None:
+        """Learn the policy of round `index` from the logged rounds before it, in a worker."""
+        self.stage = "learning"
+        # Neutral words: whether participants are told that the robot learns is the study's choice.
+        self.notify("Preparing the next round ...", title="One moment", timeout=3)
+        rounds = [dict(r) for r in self.session.data["rounds"] if r["index"] < index]
+        self._learn_rounds(index, rounds, str(self.session.journal_path))
+
+    @work(thread=True, exclusive=True, group="learn")
+    def _learn_rounds(self, index: int, rounds: list[dict], source: str) -> None:
+        from core.study.learning import round_policies
+
+        try:
+            chain = round_policies(self.policy, self.config, rounds, index, source)
+        except InputError as exc:
+            self.post_message(self.PolicyFailed(str(exc)))
+            return
+        except Exception as exc:  # a bug must not take the session down with it: it stays resumable
+            text = excerpt(f"{type(exc).__name__}: {exc}", 200)
+            self.post_message(self.PolicyFailed(
+                f"{source}: internal error while learning between rounds ({text}); every round so far is kept. "
+                f"Resume with: {resume_hint(self.participant, self.sessions_dir)}"))
+            return
+        self.post_message(self.RoundPolicyReady(index, chain))
+
+    @on(RoundPolicyReady)
+    def _round_policy_ready(self, message: RoundPolicyReady) -> None:
+        for run in message.chain:
+            self.round_policies[run.index] = run
+        if self.stage == "learning" and self.session is not None and self.session.pending == ("round", message.index):
+            self._play_round(message.index)
+
     # ---- pieces -------------------------------------------------------
 
     def _rng(self, stream: int, index: int) -> np.random.Generator:
         return np.random.default_rng([int(self.config.seed), stream, index])
 
-    def _engine(self, condition: str, index: int, *, practice: bool, on_event) -> RoundEngine:
-        controller = make_controller(condition, policy=self.policy, **self.config.controller_params(condition))
+    def _engine(self, condition: str, index: int, *, practice: bool, on_event, policy: Any = None) -> RoundEngine:
+        policy = policy or self.policy
+        controller = make_controller(condition, policy=policy, **self.config.controller_params(condition))
         return RoundEngine(
-            self.policy.world(),
-            self.policy.env,
-            self.policy.actions,
+            policy.world(),
+            policy.env,
+            policy.actions,
             controller,
             self.config.round_config(practice=practice),
             self._rng(STREAM_ENGINE, index),
             on_event=on_event,
-            optimal=self.policy.optimal,
+            optimal=policy.optimal,
         )
 
     def _screen_options(self) -> dict:
@@ -452,7 +574,50 @@ class StudyApp(ThemedApp, App[int]):
         )
         self.exit(1, return_code=1)
 
-    def on_unmount(self) -> None:
-        # The app can also end through an exception or a signal: never leave the journal open.
+    def _hook_signals(self) -> None:
+        """SIGINT, SIGHUP and SIGTERM end the app from inside its own loop (see `tui.cli.push_signal_hook`)."""
+        import asyncio
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is None or self._signal_hook is not None:
+            return
+        loop = asyncio.get_running_loop()
+
+        def hook(signum: int) -> None:
+            loop.call_soon_threadsafe(self._on_signal, signum)
+
+        self._signal_hook = hook
+        cli.push_signal_hook(hook)
+
+    def unhook_signals(self) -> None:
+        """Signals raise KeyboardInterrupt again (the app's loop has ended); idempotent."""
+        import sys
+
+        cli = sys.modules.get("tui.cli")
+        if cli is not None and self._signal_hook is not None:
+            cli.pop_signal_hook(self._signal_hook)
+        self._signal_hook = None
+
+    def _on_signal(self, signum: int) -> None:
+        # A closed terminal or SIGTERM: close the journal (a round in progress is marked for replay) and leave.
+        self.signalled = signum
+        self.stop_work()
         if self.session is not None and self.stage != "end":
             self.session.close()
+        self.exit(130, return_code=130)
+
+    def on_unmount(self) -> None:
+        # The app can also end through an exception or a signal: never leave the journal open.
+        self.unhook_signals()
+        self._stopping = True
+        if self.session is not None and self.stage != "end":
+            self.session.close()
+
+
+def _signalled() -> bool:
+    """True once the command got SIGINT, SIGHUP or SIGTERM (tui.cli records them)."""
+    import sys
+
+    cli = sys.modules.get("tui.cli")
+    return bool(cli is not None and cli.interrupted())

@@ -14,14 +14,15 @@ participant out of the forced-choice counts.
 
 from __future__ import annotations
 
-import json
+import errno
 import math
 import os
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from core.errors import InputError
+from core.errors import InputError, excerpt, shown
 from core.study.surveys import TLX_SCALES
 
 SCHEMA = 1
@@ -94,33 +95,86 @@ class LoadResult:
 
 # -- finding and reading files ------------------------------------------------
 
+def _kind(mode: int) -> str:
+    import stat
+
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def _may_be_log(name: str) -> bool:
+    """A name that could hold session logs: *.json, or no suffix at all (a folder's name)."""
+    suffix = os.path.splitext(name)[1]
+    return suffix in ("", ".json")
+
+
 def _walk_logs(root: Path, problems: list[InputError]) -> list[Path]:
     """``*.json`` files under root, sorted; hidden files and folders are not logs.
 
-    A folder that cannot be listed is a problem (appended), never silently
-    left out: the sessions in it would vanish from the analysis.
+    Nothing that may hold a log is left out in silence: a folder that cannot
+    be listed, a dangling symbolic link, a link loop, a FIFO or device named
+    like a log is a problem (appended). A symbolically linked folder is
+    followed, once: a folder reached twice (a link back up) is not walked again.
     """
+    import stat
+
     found: list[Path] = []
-
-    def onerror(exc: OSError) -> None:
-        where = exc.filename or root
-        problems.append(InputError(where, f"cannot read this directory: {exc.strerror or exc}"))
-
-    for folder, dirs, files in os.walk(root, onerror=onerror):
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        base = Path(folder)
-        for name in files:
-            q = base / name
-            if name.endswith(".json") and not name.startswith(".") and q.is_file():
-                found.append(q)
+    walked: set[tuple[int, int]] = set()
+    stack = [root]
+    while stack:
+        folder = stack.pop()
+        try:
+            st = folder.stat()
+        except OSError as exc:
+            problems.append(InputError(folder, f"cannot read this directory: {exc.strerror or exc}"))
+            continue
+        if (st.st_dev, st.st_ino) in walked:
+            continue
+        walked.add((st.st_dev, st.st_ino))
+        try:
+            with os.scandir(folder) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError as exc:
+            problems.append(InputError(folder, f"cannot read this directory: {exc.strerror or exc}"))
+            continue
+        subfolders = []
+        for entry in entries:
+            if entry.name.startswith("."):
+                continue  # hidden: lock files, temporary files, editors' backups
+            q = Path(entry.path)
+            try:
+                mode = os.stat(q).st_mode  # follows a link
+            except FileNotFoundError:
+                if _may_be_log(entry.name):
+                    problems.append(InputError(q, "dangling symbolic link (its target does not exist); not read"))
+                continue
+            except OSError as exc:
+                if _may_be_log(entry.name):
+                    what = "symbolic link loop" if exc.errno == errno.ELOOP else f"cannot read: {exc.strerror or exc}"
+                    problems.append(InputError(q, f"{what}; not read"))
+                continue
+            if stat.S_ISDIR(mode):
+                subfolders.append(q)
+            elif stat.S_ISREG(mode):
+                if entry.name.endswith(".json"):
+                    found.append(q)
+            elif entry.name.endswith(".json"):
+                problems.append(InputError(q, f"{_kind(mode)}, not a session log; not read"))
+        stack.extend(reversed(subfolders))
     return sorted(found)
 
 
 def collect_files(paths: list[str | Path], problems: list[InputError] | None = None) -> list[Path]:
     """Files named, plus every ``*.json`` under directories named (sorted).
 
-    An unreadable directory inside a folder raises an InputError, or, when
-    ``problems`` is given (--skip-bad), is appended there and left out.
+    An unreadable directory (or a dangling link, a FIFO named like a log)
+    inside a folder raises an InputError, or, when ``problems`` is given
+    (--skip-bad), is appended there and left out.
     """
     out: list[Path] = []
     for raw in paths:
@@ -137,6 +191,13 @@ def collect_files(paths: list[str | Path], problems: list[InputError] | None = N
             out.extend(found)
         elif p.is_file():
             out.append(p)
+        elif p.is_symlink() and not p.exists():
+            try:
+                os.stat(p)
+                loop = False
+            except OSError as exc:
+                loop = exc.errno == errno.ELOOP
+            raise InputError(p, "symbolic link loop" if loop else "dangling symbolic link (its target does not exist)")
         elif p.exists():
             raise InputError(p, "not a regular file or directory")
         else:
@@ -169,21 +230,17 @@ def read_json(path: Path) -> Any:
         text = raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(path, "binary or non-UTF-8 file, not a session log") from None
+    from core.files import parse_json
+
     try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        if path.suffix == ".jsonl" and exc.msg == "Extra data":
+        return parse_json(text, path, kind="log")
+    except InputError as exc:
+        if exc.message.startswith("not valid JSON (Extra data") and path.suffix == ".jsonl":
             raise InputError(path, "a session journal (*.jsonl), not a session record: give the "
                              f"record {path.with_suffix('.json').name} instead") from None
-        # A cut-off file fails at its very end, or inside its last string.
-        if exc.pos >= len(text.rstrip()) or exc.msg.startswith("Unterminated string"):
-            raise InputError(path, "truncated JSON: the file ends before the log does", line=exc.lineno) from None
-        raise InputError(path, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
-    except RecursionError:
-        raise InputError(path, "JSON nested too deeply") from None
-    except ValueError as exc:
-        # e.g. an integer of thousands of digits (Python's int-string conversion limit)
-        raise InputError(path, f"not a usable session log: {str(exc).split(';')[0]}") from None
+        if exc.message.startswith("number out of range"):
+            raise InputError(path, f"not a usable session log: {exc.message}", exc.line) from None
+        raise
 
 
 # -- validation ---------------------------------------------------------------
@@ -340,10 +397,19 @@ def load_sessions(paths: list[str | Path], include_pilot: bool = False, skip_bad
             result.skipped_pilot.append(str(p))
             continue
         result.sessions.append(rec)
-    by_id: dict[str, str] = {}
+    by_id: dict[str, SessionRecord] = {}
     for rec in result.sessions:
-        if rec.participant in by_id:
-            raise InputError(rec.path, f"participant {rec.participant} is also in {by_id[rec.participant]}; "
-                                       "give only one log per participant")
-        by_id[rec.participant] = rec.path
+        key = participant_key(rec.participant)
+        if key in by_id:
+            other = by_id[key]
+            same = "" if other.participant == rec.participant else \
+                f" as {shown(other.participant)} (ids that differ only in case or spaces are one person)"
+            raise InputError(rec.path, f"participant {excerpt(rec.participant)} is also in {excerpt(other.path, 200)}"
+                             f"{same}; give only one log per participant")
+        by_id[key] = rec
     return result
+
+
+def participant_key(participant: str) -> str:
+    """What makes two participant ids the same person: case, spaces and Unicode forms do not count."""
+    return unicodedata.normalize("NFKC", participant).strip().casefold()

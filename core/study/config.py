@@ -72,6 +72,10 @@ class StudyConfig:
     policy: str | None = None
     """A policy file (`handover train` or `handover learn`) to run instead of training one from `seed` and
     `episodes`; relative to the config file. null = train (cached)."""
+    learn_between_rounds: str | None = None
+    """Learning method (`margin` or `boltzmann`) with which the robot learns from each round's human actions
+    before the next round (a lifelong condition; docs/method.md, "Learning from handovers");
+    null = every round runs the same policy."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "StudyConfig":
         """Raise InputError on a value outside its domain; return self."""
@@ -110,6 +114,12 @@ class StudyConfig:
             fail("order", f"must be one of {', '.join(ORDERS)}, got {shown(self.order)}")
         if self.policy is not None and not self.policy.strip():
             fail("policy", "must name a policy file, or be null")
+        if self.learn_between_rounds is not None:
+            from core.sim.learn import METHODS as LEARNING_METHODS
+
+            if self.learn_between_rounds not in LEARNING_METHODS:
+                fail("learn_between_rounds", f"unknown learning method {shown(self.learn_between_rounds)} "
+                     f"(known: {', '.join(LEARNING_METHODS)}, or null)")
         from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:
@@ -179,12 +189,18 @@ def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> Stud
     return study_config_from_dict(parse_overrides(overrides, depth=1), "--set", base=cfg)
 
 
+def layout_source(config_path: str | Path | None, overrides: list[str] | None) -> str | Path | None:
+    """What a missing layout is blamed on: `--set` when an override named it, else the config file."""
+    keys = {str(item).partition("=")[0].strip() for item in overrides or []}
+    return "--set" if "layout" in keys else config_path
+
+
 def check_participant(participant: str, flag: str = "--participant") -> str:
     """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
     if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):
         raise InputError(
             flag,
-            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",
+            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {shown(participant)}",
         )
     return participant
 
@@ -201,10 +217,10 @@ def condition_order(participant_id: str, order: str = "counterbalanced") -> list
     if order == "human-first":
         return ["human", "robot"]
     if order != "counterbalanced":
-        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {order!r}")
+        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {shown(order)}")
     digits = "".join(ch for ch in participant_id if ch.isdigit())
     if not digits:
         raise InputError(
-            "--participant", f"participant id {participant_id!r} has no number to counterbalance by; give the order explicitly"
+            "--participant", f"participant id {shown(participant_id)} has no number to counterbalance by; give the order explicitly"
         )
     return ["robot", "human"] if int(digits) % 2 == 1 else ["human", "robot"]

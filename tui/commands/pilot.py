@@ -53,10 +53,11 @@ def run(args) -> int:
     import sys
     import time
 
-    from core.errors import InputError
+    from core.errors import InputError, printable
+    from core.analysis.pilot import lock_pilot_folder
     from core.study.policy import study_policy
     from core.resources import studies_dir
-    from core.study.config import StudyConfig, apply_study_overrides, load_study_config
+    from core.study.config import StudyConfig, apply_study_overrides, layout_source, load_study_config
 
     if not 1 <= args.participants <= 999:
         raise InputError("--participants", f"must be 1-999, got {args.participants}")
@@ -70,21 +71,40 @@ def run(args) -> int:
     cfg = apply_study_overrides(cfg, args.set)
     check_app_options(args)
 
-    t0 = time.perf_counter()
-    with progress_bar("training the policy", sys.stderr.isatty()) as trained:
-        policy = study_policy(cfg, progress=trained, source=args.config)
-    t1 = time.perf_counter()
-    with progress_bar("simulating participants", sys.stderr.isatty()) as done:
-        results = simulate(args, policy, cfg, done)
-    t2 = time.perf_counter()
+    # The folder is held from before the training on: a second run into it is refused at once.
+    with lock_pilot_folder(args.sessions_dir):
+        t0 = time.perf_counter()
+        with progress_bar("training the policy", sys.stderr.isatty()) as trained:
+            policy = study_policy(cfg, progress=trained, source=layout_source(args.config, args.set))
+        t1 = time.perf_counter()
+        with progress_bar("simulating participants", sys.stderr.isatty()) as done:
+            results = simulate(args, policy, cfg, done)
+        t2 = time.perf_counter()
     how = ""
     if args.app:
         from ..app_pilot import parse_size
 
         w, h = parse_size(args.size or "80x24")
         how = f" through the study app at {w}x{h}"
-    print(f"wrote {len(results)} pilot sessions{how} to {args.sessions_dir} "
+    folder = printable(args.sessions_dir)
+    print(f"wrote {len(results)} pilot sessions{how} to {folder} "
           f"(policy {policy.sha256[:12]}, accuracy {policy.accuracy:.1%}; policy {t1 - t0:.1f} s, "
           f"participants {t2 - t1:.1f} s)")
-    print(f"next: handover analyze {args.sessions_dir} --include-pilot")
+    _print_learning(cfg, results)
+    print(f"next: handover analyze {folder} --include-pilot")
     return 0
+
+
+def _print_learning(cfg, results) -> None:
+    """With learn_between_rounds: what the updates between the rounds did, over the participants."""
+    updates = [r["learned"] for res in results for r in res.record["rounds"] if r.get("learned")]
+    if not updates:
+        return
+    labels = [u["labels"] for u in updates]
+    before = [u["accuracy_before"] for u in updates]
+    after = [u["accuracy_after"] for u in updates]
+    changed = [u["changed_states"] for u in updates]
+    print(f"learning between rounds ({cfg.learn_between_rounds}): {len(updates)} updates from {sum(labels)} human "
+          f"actions ({min(labels)}-{max(labels)} a round); greedy action changed in {min(changed)}-{max(changed)} "
+          f"states; accuracy of the policy run next {100 * sum(before) / len(before):.1f}% -> "
+          f"{100 * sum(after) / len(after):.1f}% (mean; {100 * min(after):.1f}-{100 * max(after):.1f}%)")

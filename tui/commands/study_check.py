@@ -69,15 +69,18 @@ def config_item(args) -> tuple[Item, Any, Path]:
     text = (f"{shown_path}{sets}: two rounds of {cfg.round_s:g} s, {practice}, robot {cfg.action_rate_hz:g} actions/s, "
             f"metric {cfg.metric} ({rule}), {cfg.card_pairs} card pairs, layout {cfg.layout}, seed {cfg.seed}, "
             f"{cfg.episodes:,} episodes, order {cfg.order}")
+    if getattr(cfg, "learn_between_rounds", None):
+        text += f", learning between rounds ({cfg.learn_between_rounds})"
     return Item("config", True, text), cfg, path
 
 
-def layout_item(cfg, config_path: Path) -> tuple[Item, Any]:
+def layout_item(cfg, config_path: Path, overrides: list[str]) -> tuple[Item, Any]:
     from core.errors import InputError
     from core.sim.layout import load_named_layout
+    from core.study.config import layout_source
 
     try:
-        layout = load_named_layout(cfg.layout, source=config_path)
+        layout = load_named_layout(cfg.layout, source=layout_source(config_path, overrides))
     except InputError as exc:
         return Item("layout", False, str(exc)), None
     return Item("layout", True, f"{layout.name}: {layout.rows}x{layout.cols} maze"), layout
@@ -279,7 +282,7 @@ def run_check(args, out: Callable[[str], None] = print) -> int:
     report(config_line)
     layout = policy = None
     if cfg is not None:
-        layout_line, layout = layout_item(cfg, path)
+        layout_line, layout = layout_item(cfg, path, args.overrides)
         report(layout_line)
         if layout is not None:
             policy_line, policy = policy_item(cfg, layout)
