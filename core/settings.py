@@ -7,7 +7,8 @@ This module turns outside values into such a dataclass, the same way for
 every config:
 
 * `coerce` converts one value to its field's type (``1e3`` and ``"1000"``
-  are a whole number, ``true`` is not a number, a list is a list of numbers);
+  are a whole number, ``true`` is not a number, a list is a list of numbers;
+  a field typed ``int | Literal["auto"]`` takes a whole number or the word);
 * `apply_mapping` lays a nested mapping over a config, refusing unknown
   sections and settings with the known names;
 * `load_file` reads a YAML file with the one YAML reader, refusing keys
@@ -55,6 +56,17 @@ def _optional(hint: Any) -> tuple[Any, bool]:
     return hint, False
 
 
+def _words(hint: Any) -> tuple[Any, tuple[str, ...]]:
+    """(other type, words) of `X | Literal["auto", ...]`: a setting that is a value or one of a few words."""
+    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
+        args = typing.get_args(hint)
+        words = tuple(w for a in args if typing.get_origin(a) is typing.Literal for w in typing.get_args(a))
+        others = [a for a in args if typing.get_origin(a) is not typing.Literal]
+        if words and len(others) == 1:
+            return others[0], words
+    return hint, ()
+
+
 def _number(value: Any) -> float | int:
     """A number from a YAML number or a numeric string; ValueError otherwise."""
     if isinstance(value, bool):
@@ -74,6 +86,16 @@ def coerce(value: Any, hint: Any, key: str, source: Any = None, line: int | None
     inner, nullable = _optional(hint)
     if value is None and nullable:
         return None
+    inner, words = _words(inner)
+    if words:
+        if isinstance(value, str) and value.strip() in words:
+            return value.strip()
+        try:
+            return coerce(value, inner, key, source, line)
+        except InputError:
+            expected = {int: "a whole number", float: "a number"}.get(inner, str(inner))
+            alternatives = " or ".join(repr(w) for w in words)
+            raise InputError(source, f"{key}: expected {expected} or {alternatives}, got {shown(value)}", line) from None
     expected = {bool: "true or false", int: "a whole number", float: "a number", str: "text"}.get(inner)
     try:
         if inner is bool:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from core.errors import InputError, shown
 from core.settings import apply_mapping as _apply
@@ -26,6 +26,9 @@ MAX_SAMPLES = 10_000
 MAX_ENVS = 1_000_000
 MAX_AUTONOMY_STARTS = 10_000
 MAX_ROLLOUTS = 25_000_000  # envs x autonomy_starts: their start states are drawn up front
+MAX_SLIP = 0.5  # beyond this a forward move goes astray more often than not
+AUTO = "auto"
+"""The word that lets the budget rule (`core.sim.budget`) set train.episodes or evaluate.horizon."""
 
 
 @dataclass(frozen=True)
@@ -42,8 +45,8 @@ class TrainConfig:
     """Exploration rate of the epsilon-greedy behaviour policy."""
     max_steps: int = 100
     """Cap on actions per training episode."""
-    episodes: int = 9000
-    """Training episodes per environment (paper: 9,000)."""
+    episodes: int | Literal["auto"] = 9000
+    """Training episodes per environment (paper: 9,000); `auto`: scaled with the maze (docs/method.md, "Larger worlds")."""
 
 
 @dataclass(frozen=True)
@@ -76,10 +79,22 @@ DEFAULT_FRACTION = 0.15
 
 @dataclass(frozen=True)
 class HandoverConfig:
-    """The handover trigger (docs/method.md, "The handover trigger")."""
+    """The handover trigger and the rule that sets its threshold (docs/method.md, "Threshold rules")."""
 
     fraction: float = DEFAULT_FRACTION
-    """Share of evaluable states, least confident first, that trigger a handover."""
+    """Share of evaluable states, least confident first, that trigger a handover (rule `fraction`)."""
+    rule: str = "fraction"
+    """Threshold rule in force: `fraction` (the paper's), `rate`, `cost` or `risk`."""
+    rate: float = 5.0
+    """Rule `rate`: target handovers per 100 actions."""
+    risk: float = 0.02
+    """Rule `risk`: largest share of autonomous actions that may be inaccurate."""
+    risk_confidence: float = 0.95
+    """Rule `risk`: confidence of the Clopper-Pearson upper bound on that share."""
+    cost_handover: float = 1.0
+    """Rule `cost`: cost of one handover (one human action)."""
+    cost_error: float = 10.0
+    """Rule `cost`: cost of one inaccurate action the robot takes by itself."""
 
 
 @dataclass(frozen=True)
@@ -90,8 +105,8 @@ class EvaluateConfig:
     """Random environments (goal and trap draws)."""
     seed: int = 0
     """Seed of every random draw of the run."""
-    horizon: int = 30
-    """An action is accurate if the greedy rollout from it reaches the goal within this many actions."""
+    horizon: int | Literal["auto"] = 30
+    """An action is accurate if the greedy rollout from it reaches the goal within this many actions; `auto`: scaled with the maze."""
     autonomy_starts: int = 100
     """Supervised rollouts per environment for the autonomy fraction."""
     autonomy_max_steps: int = 100
@@ -100,6 +115,14 @@ class EvaluateConfig:
     """Flagged fractions of the threshold sweep (beyond the paper)."""
     chunk: int = 0
     """Environments whose tables are held in memory at once; 0 = as many as fit in 256 MiB."""
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The dynamics (docs/method.md, "Larger worlds")."""
+
+    slip: float = 0.0
+    """Probability that a forward move goes to the cell of a neighbouring heading instead (half each side)."""
 
 
 @dataclass(frozen=True)
@@ -116,30 +139,44 @@ class Settings:
     """Handover trigger."""
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     """Evaluation protocol."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    """Dynamics of the world."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "Settings":
         """Raise InputError on values outside their domain; return self.
 
         lines maps "section.key" to the file line it came from (for messages).
         """
-        t, h, g, ev = self.train, self.hucb, self.gaussian, self.evaluate
+        from core.sim.rules import RULES
+
+        t, h, g, ev, ho = self.train, self.hucb, self.gaussian, self.evaluate, self.handover
         checks = [
             ("train.start", t.start in ("random", "fixed"), "must be 'random' or 'fixed'"),
             ("train.alpha", 0.0 < t.alpha <= 1.0, "must be in (0, 1]"),
             ("train.gamma", 0.0 <= t.gamma <= 1.0, "must be in [0, 1]"),
             ("train.epsilon", 0.0 <= t.epsilon <= 1.0, "must be in [0, 1]"),
             ("train.max_steps", 1 <= t.max_steps <= MAX_STEPS, f"must be in [1, {MAX_STEPS:,}]"),
-            ("train.episodes", 1 <= t.episodes <= MAX_EPISODES, f"must be in [1, {MAX_EPISODES:,}]"),
+            ("train.episodes", t.episodes == AUTO or 1 <= t.episodes <= MAX_EPISODES,
+             f"must be in [1, {MAX_EPISODES:,}] or 'auto'"),
             ("hucb.score", h.score in ("signed", "absolute"), "must be 'signed' or 'absolute'"),
             ("hucb.history", 1 <= h.history <= MAX_HISTORY, f"must be in [1, {MAX_HISTORY:,}]"),
             ("hucb.group", 1 <= h.group <= max(h.history, 1), f"must be in [1, hucb.history = {h.history}]"),
             ("hucb.samples", 0 <= h.samples <= MAX_SAMPLES, f"must be in [0, {MAX_SAMPLES:,}] (0 means hucb.history)"),
             ("hucb.percentile", 0.0 <= h.percentile <= 100.0, "must be in [0, 100]"),
             ("gaussian.z", math.isfinite(g.z) and g.z >= 0.0, "must be a finite number >= 0"),
-            ("handover.fraction", 0.0 < self.handover.fraction < 1.0, "must be in (0, 1)"),
+            ("handover.fraction", 0.0 < ho.fraction < 1.0, "must be in (0, 1)"),
+            ("handover.rule", ho.rule in RULES, f"must be one of {', '.join(RULES)}"),
+            ("handover.rate", math.isfinite(ho.rate) and 0.0 < ho.rate < 100.0, "must be in (0, 100) handovers per 100 actions"),
+            ("handover.risk", 0.0 < ho.risk < 1.0, "must be in (0, 1)"),
+            ("handover.risk_confidence", 0.0 < ho.risk_confidence < 1.0, "must be in (0, 1)"),
+            ("handover.cost_handover", math.isfinite(ho.cost_handover) and ho.cost_handover >= 0.0,
+             "must be a finite number >= 0"),
+            ("handover.cost_error", math.isfinite(ho.cost_error) and ho.cost_error >= 0.0,
+             "must be a finite number >= 0"),
+            ("world.slip", 0.0 <= self.world.slip <= MAX_SLIP, f"must be in [0, {MAX_SLIP}]"),
             ("evaluate.envs", 1 <= ev.envs <= MAX_ENVS, f"must be in [1, {MAX_ENVS:,}]"),
             ("evaluate.seed", ev.seed >= 0, "must be >= 0"),
-            ("evaluate.horizon", ev.horizon >= 1, "must be >= 1"),
+            ("evaluate.horizon", ev.horizon == AUTO or ev.horizon >= 1, "must be >= 1 or 'auto'"),
             ("evaluate.autonomy_starts", 0 <= ev.autonomy_starts <= MAX_AUTONOMY_STARTS,
              f"must be in [0, {MAX_AUTONOMY_STARTS:,}]"),
             ("evaluate.autonomy_max_steps", 1 <= ev.autonomy_max_steps <= MAX_STEPS, f"must be in [1, {MAX_STEPS:,}]"),
@@ -155,6 +192,13 @@ class Settings:
                 value = list(value) if isinstance(value, tuple) else value
                 line = (lines or {}).get(key)
                 raise InputError(source, f"{key} {message}, got {shown(value)}", line)
+        if ho.rule != "fraction" and ev.envs < 2:
+            raise InputError(source, f"handover.rule {ho.rule!r} calibrates on half of the environments and is "
+                             f"judged on the other half: it needs evaluate.envs >= 2, got {ev.envs}",
+                             (lines or {}).get("handover.rule"))
+        if ho.rule != "fraction" and ev.autonomy_starts == 0:
+            raise InputError(source, f"handover.rule {ho.rule!r} is calibrated on supervised rollouts: it needs "
+                             "evaluate.autonomy_starts > 0, got 0", (lines or {}).get("handover.rule"))
         return self
 
     @property

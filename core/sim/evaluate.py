@@ -1,4 +1,11 @@
-"""The paper's simulation evaluation (Section III-C..E; docs/method.md, "The handover trigger")."""
+"""The paper's simulation evaluation (Section III-C..E; docs/method.md, "The handover trigger" and "Threshold rules").
+
+Environments [0, n/2) also calibrate the threshold rules (`core.sim.rules`)
+and [n/2, n) are held out: every rule is judged on the held-out ones. The
+top-level figures of each metric are those of the rule in force
+(handover.rule): the paper's fraction over all environments by default, a
+calibrated rule over the held-out environments.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +17,14 @@ import numpy as np
 from core import __version__
 from core.sim.config import Settings, settings_to_dict
 from core.sim.layout import Layout
+from core.sim.budget import resolve_budget
+from core.sim.kernels import compiled, rank_stats
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
-from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths, terminal_cells
+from core.sim.oracle import (evaluable_masks, reach_probability, rollout_accuracy, supervisor_actions,
+                             terminal_cells)
+from core.sim.rules import RULES, Calibration, Counts, Fit, FractionTrigger, run_rollouts
 from core.sim.train import train_batch, table_bytes
-from core.sim.trigger import flag_unconfident
+from core.sim.trigger import flag_unconfident  # noqa: F401  (part of this module's interface)
 from core.sim.world import EnvSpec, World, draw_envs
 
 RESULTS_SCHEMA = 1
@@ -70,69 +81,46 @@ def auroc(scores: np.ndarray, accurate: np.ndarray, evaluable: np.ndarray) -> np
 
     NaN for an environment whose evaluable states are all accurate (or all not).
     """
+    kernel = compiled(rank_stats)
     out = np.full(scores.shape[0], np.nan)
+    no_k = np.zeros(0, dtype=np.int64)
     for e in range(scores.shape[0]):
-        s = scores[e, evaluable[e]]
-        y = accurate[e, evaluable[e]]
-        n_pos, n_neg = int(y.sum()), int((~y).sum())
-        if n_pos == 0 or n_neg == 0:
-            continue
-        out[e] = (_midranks(s)[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg)
+        states = np.flatnonzero(evaluable[e])
+        out[e] = kernel(np.ascontiguousarray(scores[e], dtype=float), states, np.ascontiguousarray(accurate[e]),
+                        no_k, 0, np.zeros(scores.shape[1], dtype=bool), np.zeros((0, 4), dtype=np.int64))
     return out
-
-
-def _midranks(x: np.ndarray) -> np.ndarray:
-    """1-based ranks with ties given their average rank (-inf and +inf allowed)."""
-    order = np.argsort(x, kind="stable")
-    sx = x[order]
-    ranks = np.empty(len(x))
-    boundaries = np.flatnonzero(np.r_[True, sx[1:] != sx[:-1], True])
-    for lo, hi in zip(boundaries[:-1], boundaries[1:]):
-        ranks[order[lo:hi]] = (lo + 1 + hi) / 2
-    return ranks
 
 
 def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
                       optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
-                      rng: np.random.Generator, starts: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                      rng: np.random.Generator, starts: np.ndarray | None = None, accurate: np.ndarray | None = None,
+                      slip: float = 0.0, u_of=None) -> dict[str, np.ndarray]:
     """Supervised rollouts (the autonomy fraction): the robot acts unless its state is flagged,
     where a simulated supervisor gives the optimal action.
 
     starts (E, n_starts), when given, are the start states (see
-    draw_autonomy_starts); otherwise they are drawn from rng here.
+    draw_autonomy_starts); otherwise they are drawn from rng here. With
+    `accurate`, also counts the robot's actions in inaccurate states
+    ("wrong"); with slip > 0, u_of(e) gives environment e's uniform draws.
 
-    Returns per-environment robot actions, human actions and goals reached.
+    Returns per-environment robot actions, human actions, goals reached and wrong actions.
     """
     E = len(envs)
-    goal, trap = terminal_cells(world, envs)
-    robot = np.zeros(E, dtype=np.int64)
-    human = np.zeros(E, dtype=np.int64)
-    goals = np.zeros(E, dtype=np.int64)
     if n_starts == 0:
-        return {"robot": robot, "human": human, "goals": goals}
+        zero = np.zeros(E, dtype=np.int64)
+        return {"robot": zero, "human": zero.copy(), "goals": zero.copy(), "wrong": zero.copy()}
     if starts is None:
         starts = np.empty((E, n_starts), dtype=np.int64)
         for e in range(E):
             states = np.flatnonzero(evaluable[e])
             starts[e] = states[rng.integers(0, len(states), size=n_starts)]
-    starts = np.asarray(starts, dtype=np.int64)
-    rows = np.arange(E)[:, None]
-    cur = starts
-    alive = np.ones_like(cur, dtype=bool)
-    for _ in range(max_steps):
-        ask = flagged[rows, cur]
-        a = np.where(ask, optimal[rows, cur], actions[rows, cur])
-        robot += (alive & ~ask).sum(axis=1)
-        human += (alive & ask).sum(axis=1)
-        nxt = world.next_state[cur, a]
-        cell = world.cell_of[nxt]
-        hit_goal = cell == goal[:, None]
-        goals += (alive & hit_goal).sum(axis=1)
-        alive &= ~(hit_goal | (cell == trap[:, None]))
-        if not alive.any():
-            break
-        cur = nxt
-    return {"robot": robot, "human": human, "goals": goals}
+    goal, trap = terminal_cells(world, envs)
+    key = np.where(np.asarray(flagged, dtype=bool), 0.0, 1.0)
+    acc = np.ones(actions.shape, dtype=bool) if accurate is None else np.asarray(accurate, dtype=bool)
+    rows = run_rollouts(world, np.arange(world.n_states), goal, trap, np.ascontiguousarray(actions),
+                        np.ascontiguousarray(optimal), acc, key, 0.5, np.ascontiguousarray(starts, dtype=np.int64),
+                        max_steps, slip, u_of)
+    return {"robot": rows[:, 0], "human": rows[:, 1], "goals": rows[:, 2], "wrong": rows[:, 3]}
 
 
 def draw_autonomy_starts(world: World, envs: list[EnvSpec], n_starts: int,
@@ -169,26 +157,118 @@ def chunk_size(world: World, settings: Settings) -> int:
     return max(1, CHUNK_BYTES // max(1, table_bytes(world, settings, 1)))
 
 
+def calibration_split(n_envs: int) -> int:
+    """Environments [0, n_cal) calibrate the threshold rules; [n_cal, n_envs) are held out (docs/method.md)."""
+    return n_envs // 2
+
+
+def chunk_bounds(n_envs: int, n_cal: int, size: int) -> list[tuple[int, int]]:
+    """Batches of at most `size` environments that never straddle the calibration split."""
+    out = []
+    for a, b in ((0, n_cal), (n_cal, n_envs)):
+        out += [(lo, min(lo + size, b)) for lo in range(a, b, size)]
+    return out
+
+
+def slip_draws(master: np.random.Generator, n_envs: int, n_starts: int, max_steps: int, slip: float):
+    """u_of(e): environment e's uniform draws for the slips of its supervised rollouts (None without slip).
+
+    One SeedSequence per environment, spawned after the run's other streams,
+    so the draws do not depend on batching and slip 0 draws nothing.
+    """
+    if slip <= 0.0:
+        return None
+    seqs = master.bit_generator.seed_seq.spawn(1)[0].spawn(n_envs)
+
+    def u_of(e: int) -> np.ndarray:
+        return np.random.default_rng(seqs[e]).random((n_starts, max_steps))
+
+    return u_of
+
+
+class CalibrationStore:
+    """What the calibrated rules need of the calibration environments, filled batch by batch.
+
+    Per-state arrays keep only the layout's free-cell states (`pos`), so the
+    store is (n_cal, free states) per metric.
+    """
+
+    def __init__(self, world: World, n_cal: int, n_starts: int):
+        self.world = world
+        free_states = np.flatnonzero(world.free[world.cell_of])
+        self.pos = np.full(world.n_states, -1, dtype=np.int64)
+        self.pos[free_states] = np.arange(len(free_states))
+        self.free_states = free_states
+        F = len(free_states)
+        self.goals = np.zeros(n_cal, dtype=np.int64)
+        self.traps = np.zeros(n_cal, dtype=np.int64)
+        self.actions = np.zeros((n_cal, F), dtype=np.int8)
+        self.optimal = np.zeros((n_cal, F), dtype=np.int8)
+        self.accurate = np.zeros((n_cal, F), dtype=bool)
+        self.scores = {name: np.full((n_cal, F), np.nan) for name in METRICS}
+        self.starts = {name: np.zeros((n_cal, n_starts), dtype=np.int64) for name in METRICS}
+
+    def put(self, lo: int, world: World, envs, actions, optimal, accurate, evaluable, scores, starts) -> None:
+        hi = lo + len(envs)
+        cols = self.free_states
+        self.goals[lo:hi], self.traps[lo:hi] = terminal_cells(world, envs)
+        self.actions[lo:hi] = actions[:, cols]
+        self.optimal[lo:hi] = optimal[:, cols]
+        self.accurate[lo:hi] = accurate[:, cols]
+        for name, sc in scores.items():
+            self.scores[name][lo:hi] = np.where(evaluable[:, cols], sc[:, cols], np.nan)
+            if starts is not None and name in starts:
+                self.starts[name][lo:hi] = starts[name]
+
+    def calibration(self, metric: str, settings: Settings, u_of) -> Calibration:
+        ev = settings.evaluate
+        return Calibration(self.world, self.pos, self.goals, self.traps, self.scores[metric], self.actions,
+                           self.optimal, self.accurate, self.starts[metric], ev.autonomy_max_steps,
+                           settings.world.slip, u_of)
+
+
+def fit_rules(store: CalibrationStore | None, settings: Settings, u_of) -> dict[str, dict[str, Fit | None]]:
+    """rule -> metric -> Fit (None for a calibrated rule without calibration environments)."""
+    out: dict[str, dict[str, Fit | None]] = {}
+    for rule_name, rule in RULES.items():
+        out[rule_name] = {}
+        for metric in METRICS:
+            if not rule.calibrated:
+                out[rule_name][metric] = rule.fit(None, settings.handover)
+            elif store is None or len(store.goals) == 0 or settings.evaluate.autonomy_starts == 0:
+                out[rule_name][metric] = None
+            else:
+                out[rule_name][metric] = rule.fit(store.calibration(metric, settings, u_of), settings.handover)
+    return out
+
+
 def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None = None) -> dict:
-    """Train settings.evaluate.envs environments and score the four triggers.
+    """Train settings.evaluate.envs environments and score the four triggers under every threshold rule.
 
     Returns the results document (schema 1) described in the README.
     """
     t_wall = time.perf_counter()
+    settings, budget = resolve_budget(settings, layout)
     ev = settings.evaluate
     world = World(layout)
     master = np.random.default_rng(ev.seed)
     env_rng, train_rng, metric_rng, auto_rng = master.spawn(4)
     envs = draw_envs(layout, ev.envs, env_rng)
+    u_of = slip_draws(master, len(envs), ev.autonomy_starts, ev.autonomy_max_steps, settings.world.slip)
+    n_cal = calibration_split(len(envs))
+    store = CalibrationStore(world, n_cal, ev.autonomy_starts) if n_cal else None
     per_env: dict[str, dict[str, list]] = {m: {} for m in METRICS}
+    held: dict[str, dict[str, dict[str, list]]] = {r: {m: {} for m in METRICS} for r in RULES}
     accuracy: list[np.ndarray] = []
+    expected: list[np.ndarray] = []
+    fits = None
     steps = 0
     train_seconds = 0.0
     total_eps = ev.envs * settings.train.episodes
     size = chunk_size(world, settings)
     starts = draw_autonomy_starts(world, envs, ev.autonomy_starts, auto_rng)
-    for lo in range(0, len(envs), size):
-        batch = envs[lo:lo + size]
+    for lo, hi in chunk_bounds(len(envs), n_cal, size):
+        batch = envs[lo:hi]
 
         def train_progress(done, total, _lo=lo):
             if progress:
@@ -198,81 +278,194 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
         tables = train_batch(world, batch, settings, train_rng, progress=train_progress)
         train_seconds += time.perf_counter() - t0
         steps += tables.steps
+        if lo >= n_cal and fits is None:
+            fits = fit_rules(store, settings, u_of)
         chunk = evaluate_tables(world, batch, tables, settings, metric_rng, auto_rng,
-                                {name: st[lo:lo + size] for name, st in starts.items()})
+                                {name: st[lo:hi] for name, st in starts.items()},
+                                fits=fits, u_of=None if u_of is None else (lambda e, _lo=lo: u_of(_lo + e)),
+                                store=store if lo < n_cal else None, store_at=lo)
+        del tables
         accuracy.append(chunk["accuracy"])
+        expected.append(chunk["expected_accuracy"])
         for name, values in chunk["metrics"].items():
             for key, arr in values.items():
                 per_env[name].setdefault(key, []).append(arr)
+        for rule_name, by_metric in chunk.get("rules", {}).items():
+            for name, values in by_metric.items():
+                for key, arr in values.items():
+                    held[rule_name][name].setdefault(key, []).append(arr)
         if progress:
-            progress("evaluate", lo + len(batch), len(envs))
+            progress("evaluate", hi, len(envs))
+    if fits is None:
+        fits = fit_rules(store, settings, u_of)
     joined = {m: {k: np.concatenate(v) for k, v in d.items()} for m, d in per_env.items()}
+    held_joined = {r: {m: {k: np.concatenate(v) for k, v in d.items()} for m, d in by.items()}
+                   for r, by in held.items()}
     return build_results(layout, settings, np.concatenate(accuracy), joined, steps, train_seconds,
-                         time.perf_counter() - t_wall)
+                         time.perf_counter() - t_wall, rules=(fits, held_joined, n_cal), budget=budget,
+                         expected_accuracy=np.concatenate(expected))
 
 
 def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Settings,
                     metric_rng: np.random.Generator, auto_rng: np.random.Generator,
-                    starts: dict[str, np.ndarray] | None = None) -> dict:
+                    starts: dict[str, np.ndarray] | None = None, fits: dict | None = None, u_of=None,
+                    store: CalibrationStore | None = None, store_at: int = 0) -> dict:
     """Per-environment accuracy and, per metric, confusion counts, AUROC, sweep and autonomy.
 
     starts: per metric, the autonomy rollouts' start states of these
     environments (draw_autonomy_starts); drawn from auto_rng when None.
+    fits: the threshold rules' triggers; given for held-out environments,
+    whose counts under every rule are returned under "rules". store: the
+    calibration store these (calibration) environments go into, at store_at.
     """
     ev = settings.evaluate
+    slip = settings.world.slip
+    E, S = len(envs), world.n_states
     actions = greedy_actions(tables.q)
     evaluable = evaluable_masks(world, envs)
-    accurate = rollout_accuracy(world, envs, actions, ev.horizon)
-    _, optimal = shortest_paths(world, envs)
+    if slip > 0.0:
+        reach = reach_probability(world, envs, actions, ev.horizon, slip)
+        accurate = reach >= 0.5
+        expected = np.where(evaluable, reach, 0.0).sum(axis=1) / evaluable.sum(axis=1)
+    else:
+        accurate = rollout_accuracy(world, envs, actions, ev.horizon)
+    _, optimal = supervisor_actions(world, envs, settings.train.gamma, slip)
     acc = (accurate & evaluable).sum(axis=1) / evaluable.sum(axis=1)
+    if slip <= 0.0:
+        expected = acc
     scores = compute_scores(tables, settings, metric_rng)
+    fractions = (settings.handover.fraction,) + tuple(ev.sweep)
     out: dict[str, dict[str, np.ndarray]] = {}
+    kernel = compiled(rank_stats)
+    n_eval = evaluable.sum(axis=1)
+    ks = np.stack([np.ceil(f * n_eval - 1e-9).astype(np.int64) for f in fractions], axis=1)  # (E, 1 + sweep)
     for name, sc in scores.items():
-        flagged = flag_unconfident(sc, evaluable, settings.handover.fraction)
-        c = confusion(accurate, flagged, evaluable)
+        flagged = np.zeros((E, S), dtype=bool)
+        counts = np.zeros((E, len(fractions), 4), dtype=np.int64)
+        auc = np.full(E, np.nan)
+        for e in range(E):
+            auc[e] = kernel(np.ascontiguousarray(sc[e], dtype=float), np.flatnonzero(evaluable[e]), accurate[e],
+                            ks[e], ks[e, 0], flagged[e], counts[e])
         auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable,
                                  ev.autonomy_starts, ev.autonomy_max_steps, auto_rng,
-                                 None if starts is None else starts.get(name))
-        entry = dict(c)
-        entry["auroc"] = auroc(sc, accurate, evaluable)
+                                 None if starts is None else starts.get(name), accurate & evaluable, slip, u_of)
+        entry = {"tp": counts[:, 0, 0], "fn": counts[:, 0, 1], "tn": counts[:, 0, 2], "fp": counts[:, 0, 3]}
+        entry["auroc"] = auc
         entry["robot_actions"] = auto["robot"]
         entry["human_actions"] = auto["human"]
         entry["goals"] = auto["goals"]
-        for f in ev.sweep:
-            r = rates(confusion(accurate, flag_unconfident(sc, evaluable, f), evaluable))
+        entry["wrong_actions"] = auto["wrong"]
+        for j, f in enumerate(ev.sweep, start=1):
+            c = counts[:, j]
+            r = rates({"tp": c[:, 0], "fn": c[:, 1], "tn": c[:, 2], "fp": c[:, 3]})
             entry[f"sweep_tpr_{f}"] = r["tpr"]
             entry[f"sweep_tnr_{f}"] = r["tnr"]
         out[name] = entry
-    return {"accuracy": acc, "metrics": out}
+    result = {"accuracy": acc, "expected_accuracy": expected, "metrics": out}
+    if store is not None:
+        store.put(store_at, world, envs, actions, optimal, accurate & evaluable, evaluable, scores, starts)
+    if fits is not None:
+        result["rules"] = rule_counts(world, envs, fits, out, scores, actions, optimal, accurate & evaluable,
+                                      evaluable, starts, settings, u_of)
+    return result
+
+
+def rule_counts(world, envs, fits, fraction_entries, scores, actions, optimal, accurate, evaluable, starts,
+                settings, u_of) -> dict:
+    """rule -> metric -> per-environment confusion and rollout counts on these (held-out) environments."""
+    ev = settings.evaluate
+    out: dict = {}
+    for rule_name, by_metric in fits.items():
+        out[rule_name] = {}
+        for name, fit in by_metric.items():
+            if fit is None:
+                continue
+            if isinstance(fit.trigger, FractionTrigger) and fit.trigger.fraction == settings.handover.fraction:
+                e = fraction_entries[name]  # the protocol's own trigger: already counted
+                out[rule_name][name] = {k: e[k] for k in ("tp", "fn", "tn", "fp", "robot_actions", "human_actions",
+                                                           "goals", "wrong_actions")}
+                continue
+            flagged = fit.trigger.flag(scores[name], evaluable)
+            c = confusion(accurate, flagged, evaluable)
+            auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
+                                     ev.autonomy_max_steps, None, None if starts is None else starts.get(name),
+                                     accurate, settings.world.slip, u_of)
+            out[rule_name][name] = {**c, "robot_actions": auto["robot"], "human_actions": auto["human"],
+                                    "goals": auto["goals"], "wrong_actions": auto["wrong"]}
+    return out
+
+
+def _metric_summary(d: dict, n_starts: int) -> dict:
+    """The top-level figures of one metric from its per-environment counts."""
+    r = rates(d)
+    pooled_counts = {k: int(d[k].sum()) for k in ("tp", "fp", "tn", "fn")}
+    pooled = {k: (None if np.isnan(v) else float(v)) for k, v in rates(pooled_counts).items()}
+    total = d["robot_actions"] + d["human_actions"]
+    autonomy = _ratio(d["robot_actions"], total)
+    n_envs = len(d["tp"])
+    return {
+        "tpr": _nanmean(r["tpr"]),
+        "tnr": _nanmean(r["tnr"]),
+        "precision": _nanmean(r["precision"]),
+        "f1": _nanmean(r["f1"]),
+        "autonomy": _nanmean(autonomy),
+        "envs_without_inaccurate": int(((d["tn"] + d["fp"]) == 0).sum()),
+        "pooled": {**pooled_counts, **pooled},
+        "supervised_goal_rate": float(d["goals"].sum() / max(1, n_starts * n_envs)),
+    }
+
+
+def _rule_entry(rule, fit: Fit | None, d: dict | None, settings: Settings) -> dict:
+    """metrics.<metric>.rules.<rule>: the rule judged on the held-out environments."""
+    cfg = settings.handover
+    entry = {"tnr": None, "tpr": None, "f1": None, "handovers_per_100": None, "cost": None,
+             "target": rule.target(cfg), "achieved": None, "autonomous_inaccurate": None, "held_out_envs": 0}
+    if fit is None or d is None or len(d["tp"]) == 0:
+        entry["note"] = "needs calibration environments and supervised rollouts (evaluate.envs >= 2, autonomy_starts > 0)"
+        return entry
+    r = rates(d)
+    counts = Counts(int(d["robot_actions"].sum()), int(d["human_actions"].sum()), int(d["goals"].sum()),
+                    int(d["wrong_actions"].sum()))
+    entry.update(tnr=_nanmean(r["tnr"]), tpr=_nanmean(r["tpr"]), f1=_nanmean(r["f1"]),
+                 handovers_per_100=counts.handovers_per_100, cost=counts.cost_per_100(cfg.cost_handover, cfg.cost_error),
+                 achieved=rule.achieved(counts, cfg), autonomous_inaccurate=counts.inaccurate_share,
+                 held_out_envs=int(len(d["tp"])))
+    entry["calibration"] = fit.info
+    return entry
 
 
 def build_results(layout: Layout, settings: Settings, accuracy: np.ndarray, per_env: dict, steps: int,
-                  train_seconds: float, wall_seconds: float) -> dict:
+                  train_seconds: float, wall_seconds: float, rules: tuple | None = None, budget=None,
+                  expected_accuracy: np.ndarray | None = None) -> dict:
     config = settings_to_dict(settings)
     config.update(envs=settings.evaluate.envs, episodes=settings.train.episodes, seed=settings.evaluate.seed)
+    if budget is not None:
+        config["budget"] = budget.to_dict()
+    rule_in_force = settings.handover.rule
+    n_starts = settings.evaluate.autonomy_starts
+    fits, held, n_cal = rules if rules is not None else ({}, {}, 0)
     metrics = {}
     for name, d in per_env.items():
-        r = rates(d)
-        pooled_counts = {k: int(d[k].sum()) for k in ("tp", "fp", "tn", "fn")}
-        pooled = {k: (None if np.isnan(v) else float(v)) for k, v in rates(pooled_counts).items()}
-        total = d["robot_actions"] + d["human_actions"]
-        autonomy = _ratio(d["robot_actions"], total)
+        if rule_in_force == "fraction" or not held.get(rule_in_force, {}).get(name):
+            m = _metric_summary(d, n_starts)
+        else:
+            m = _metric_summary(held[rule_in_force][name], n_starts)
         metrics[name] = {
-            "tpr": _nanmean(r["tpr"]),
-            "tnr": _nanmean(r["tnr"]),
-            "precision": _nanmean(r["precision"]),
-            "f1": _nanmean(r["f1"]),
-            "autonomy": _nanmean(autonomy),
+            **{k: m[k] for k in ("tpr", "tnr", "precision", "f1", "autonomy")},
             "auroc": _nanmean(d["auroc"]),
-            "envs_without_inaccurate": int(((d["tn"] + d["fp"]) == 0).sum()),
-            "pooled": {**pooled_counts, **pooled},
-            "supervised_goal_rate": float(d["goals"].sum() / max(1, settings.evaluate.autonomy_starts * len(accuracy))),
+            **{k: m[k] for k in ("envs_without_inaccurate", "pooled", "supervised_goal_rate")},
             "sweep": [
                 {"fraction": f, "tpr": _nanmean(d[f"sweep_tpr_{f}"]), "tnr": _nanmean(d[f"sweep_tnr_{f}"])}
                 for f in settings.evaluate.sweep
             ],
         }
-    return {
+        if fits:
+            metrics[name]["rules"] = {
+                rule_name: _rule_entry(RULES[rule_name], fits[rule_name].get(name), held.get(rule_name, {}).get(name),
+                                       settings)
+                for rule_name in RULES
+            }
+    out = {
         "schema": RESULTS_SCHEMA,
         "app_version": __version__,
         "layout": layout.name,
@@ -288,3 +481,11 @@ def build_results(layout: Layout, settings: Settings, accuracy: np.ndarray, per_
         "ranking_tnr": sorted(metrics, key=lambda m: -(metrics[m]["tnr"] or 0.0)),
         "paper": PAPER,
     }
+    if expected_accuracy is not None:
+        out["policy_accuracy_expected"] = float(expected_accuracy.mean())
+    if fits:
+        out["rules"] = {"in_force": rule_in_force, "calibration_envs": int(n_cal),
+                        "held_out_envs": int(settings.evaluate.envs - n_cal),
+                        "measured_on": "fraction: all environments; other rules: the held-out environments"
+                        if rule_in_force == "fraction" else "the held-out environments"}
+    return out

@@ -77,21 +77,28 @@ def hucb_bound(history: np.ndarray, n_valid: np.ndarray, group: int, samples: in
     history (..., N) holds n_valid (...) recorded values in its first slots
     (ring order is irrelevant: groups are drawn uniformly with replacement).
     Draw `samples` groups of `group` values, average each group and take the
-    `percentile` of the group means. NaN where fewer than `group` values exist.
+    `percentile` of the group means (numpy's linear interpolation). NaN where
+    fewer than `group` values exist. Compiled (`kernels.hucb_block`); the
+    arithmetic is that of the numpy form it replaced, value for value.
     """
+    from core.sim.kernels import compiled, hucb_block, percentile_index
+
     shape = n_valid.shape
-    flat_h = history.reshape(-1, history.shape[-1])
-    flat_n = np.minimum(n_valid.reshape(-1), history.shape[-1])
+    flat_h = np.ascontiguousarray(history.reshape(-1, history.shape[-1]), dtype=np.float64)
+    flat_n = np.minimum(n_valid.reshape(-1), history.shape[-1]).astype(np.int64)
     out = np.full(flat_n.shape, np.nan)
     ok = np.flatnonzero(flat_n >= group)
-    step = max(1, 2_000_000 // max(1, samples * group))  # bound the draw tensor's memory
+    if samples < 1 or len(ok) == 0:
+        return out.reshape(shape)
+    kernel = compiled(hucb_block)
+    lo_index, weight = percentile_index(samples, percentile)
+    means = np.empty(samples)
+    step = max(1, 2_000_000 // max(1, samples * group))  # bound the draw block's memory
     for lo in range(0, len(ok), step):
         idx = ok[lo:lo + step]
-        u = rng.random((len(idx), samples, group))
-        pick = np.minimum((u * flat_n[idx, None, None]).astype(np.int64), flat_n[idx, None, None] - 1)
-        means = np.take_along_axis(flat_h[idx], pick.reshape(len(idx), -1), axis=1)
-        means = means.reshape(len(idx), samples, group).mean(axis=2)
-        out[idx] = np.percentile(means, percentile, axis=1)
+        # The draws are the stream's next len(idx) * samples * group doubles, as they always were.
+        u = rng.random(len(idx) * samples * group)
+        kernel(flat_h, flat_n, idx, u, group, samples, lo_index, weight, out, means)
     return out.reshape(shape)
 
 

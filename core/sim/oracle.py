@@ -1,12 +1,14 @@
 """Ground truth on the true dynamics: accuracy of a policy and optimal play.
 
-Everything here is vectorised over a batch of environments sharing one layout.
+Everything here works on a batch of environments sharing one layout, one
+compiled pass per environment (`core.sim.kernels`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from core.sim.kernels import bfs_shortest, compiled, greedy_steps, slip_q_values, slip_reach_probability
 from core.sim.world import REWARD_GOAL, REWARD_STEP, REWARD_TRAP, EnvSpec, World
 
 UNREACHABLE = -1
@@ -24,32 +26,49 @@ def evaluable_masks(world: World, envs: list[EnvSpec]) -> np.ndarray:
     return np.stack([world.evaluable_mask(e) for e in envs])
 
 
-def rollout_accuracy(world: World, envs: list[EnvSpec], actions: np.ndarray, horizon: int = 30) -> np.ndarray:
+def rollout_accuracy(world: World, envs: list[EnvSpec], actions: np.ndarray, horizon: int = 30,
+                     slip: float = 0.0) -> np.ndarray:
     """(E, S) True where the greedy rollout from the state reaches the goal within `horizon` actions.
 
     A trap, a loop or `horizon` actions without the goal is inaccurate. The
-    rollout is deterministic, so one that has not ended after S actions is in
-    a loop: the horizon is capped at S, which changes no answer and keeps a
-    huge `evaluate.horizon` from running forever.
+    deterministic rollout is a walk on a functional graph, resolved once per
+    state (`kernels.greedy_steps`); a rollout that has not ended after S
+    actions is in a loop, so the horizon is capped at S, which changes no
+    answer. With slip, the action is accurate when the rollout enters the
+    goal within the horizon with probability at least 1/2
+    (`reach_probability`; docs/method.md, "Larger worlds").
     """
+    if slip > 0.0:
+        return reach_probability(world, envs, actions, horizon, slip) >= 0.5
     goal, trap = terminal_cells(world, envs)
     E, S = actions.shape
-    rows = np.arange(E)[:, None]
-    cur = np.broadcast_to(np.arange(S), (E, S)).copy()
-    start_cell = world.cell_of[None, :]
-    alive = (start_cell != goal[:, None]) & (start_cell != trap[:, None])  # a terminal is no start
-    reached = np.zeros((E, S), dtype=bool)
-    for _ in range(min(horizon, S)):
-        nxt = world.next_state[cur, actions[rows, cur]]
-        cell = world.cell_of[nxt]
-        hit_goal = cell == goal[:, None]
-        hit_trap = cell == trap[:, None]
-        reached |= alive & hit_goal
-        alive &= ~(hit_goal | hit_trap)
-        if not alive.any():
-            break
-        cur = nxt
-    return reached
+    cap = min(int(horizon), S)
+    steps = np.empty(S, dtype=np.int64)
+    status = np.empty(S, dtype=np.int8)
+    path = np.empty(S, dtype=np.int64)
+    kernel = compiled(greedy_steps)
+    out = np.zeros((E, S), dtype=bool)
+    for e in range(E):
+        kernel(world.next_state, world.cell_of, goal[e], trap[e], np.ascontiguousarray(actions[e]), steps, status, path)
+        start_cell = world.cell_of
+        out[e] = (steps <= cap) & (start_cell != goal[e]) & (start_cell != trap[e])  # a terminal is no start
+    return out
+
+
+def reach_probability(world: World, envs: list[EnvSpec], actions: np.ndarray, horizon: int, slip: float) -> np.ndarray:
+    """(E, S) probability that the greedy rollout enters the goal within `horizon` actions (0 from a terminal)."""
+    goal, trap = terminal_cells(world, envs)
+    E, S = actions.shape
+    kernel = compiled(slip_reach_probability)
+    p = np.empty(S)
+    work = np.empty(S)
+    out = np.zeros((E, S))
+    for e in range(E):
+        kernel(world.next_state, world.slip_next, float(slip), world.cell_of, goal[e], trap[e],
+               np.ascontiguousarray(actions[e]), int(horizon), p, work)
+        terminal = (world.cell_of == goal[e]) | (world.cell_of == trap[e])
+        out[e] = np.where(terminal, 0.0, p)
+    return out
 
 
 def shortest_paths(world: World, envs: list[EnvSpec]) -> tuple[np.ndarray, np.ndarray]:
@@ -57,28 +76,42 @@ def shortest_paths(world: World, envs: list[EnvSpec]) -> tuple[np.ndarray, np.nd
 
     With -1 per step and +100 at the goal, the shortest route avoiding the
     trap is optimal for every discount in (0, 1]. Ties go to the lower action
-    index (L, R, F).
+    index (L, R, F). Breadth-first from the goal over reversed transitions,
+    per environment (`kernels.bfs_shortest`).
     """
     goal, trap = terminal_cells(world, envs)
     E, S = len(envs), world.n_states
-    cell = world.cell_of[None, :]
-    is_goal = cell == goal[:, None]
-    is_trap = cell == trap[:, None]
-    dist = np.full((E, S), np.inf)
-    for _ in range(S + 1):
-        # Cost of entering s': 0 more if it is the goal, never if the trap.
-        after = np.where(is_goal, 0.0, np.where(is_trap, np.inf, dist))
-        cand = 1.0 + after[:, world.next_state]  # (E, S, 3)
-        new = cand.min(axis=2)
-        new = np.where(is_goal | is_trap, np.inf, new)
-        if np.array_equal(new, dist):
-            break
-        dist = new
-    after = np.where(is_goal, 0.0, np.where(is_trap, np.inf, dist))
-    cand = 1.0 + after[:, world.next_state]
-    optimal = cand.argmin(axis=2)
-    out = np.where(np.isfinite(dist), dist, UNREACHABLE).astype(np.int64)
-    return out, optimal.astype(np.int64)
+    ptr, pred = world.reversed()
+    kernel = compiled(bfs_shortest)
+    dist = np.empty((E, S), dtype=np.int64)
+    optimal = np.empty((E, S), dtype=np.int64)
+    queue = np.empty(S, dtype=np.int64)
+    for e in range(E):
+        kernel(world.next_state, ptr, pred, world.cell_of, goal[e], trap[e], dist[e], optimal[e], queue)
+    return dist, optimal
+
+
+def supervisor_actions(world: World, envs: list[EnvSpec], gamma: float, slip: float) -> tuple[np.ndarray, np.ndarray]:
+    """(distance, optimal action) of the simulated supervisor, (E, S) each.
+
+    Without slip: the shortest route (`shortest_paths`). With slip: the
+    greedy action of the optimal Q on the slipping dynamics with the training
+    rewards and discount (`kernels.slip_q_values`); the distance stays the
+    slip-free one.
+    """
+    dist, optimal = shortest_paths(world, envs)
+    if slip <= 0.0:
+        return dist, optimal
+    goal, trap = terminal_cells(world, envs)
+    kernel = compiled(slip_q_values)
+    q = np.zeros((world.n_states, 3))
+    for e in range(len(envs)):
+        d = np.where(dist[e] < 0, np.iinfo(np.int64).max, dist[e])
+        order = np.argsort(d, kind="stable")
+        kernel(world.next_state, world.slip_next, float(slip), world.cell_of, goal[e], trap[e], float(gamma),
+               order, q, 1e-9, 100_000)
+        optimal[e] = q.argmax(axis=1)
+    return dist, optimal
 
 
 def value_iteration(world: World, env: EnvSpec, gamma: float = 0.95, tol: float = 1e-10) -> np.ndarray:

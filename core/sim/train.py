@@ -108,12 +108,14 @@ def check_table_memory(world: World, settings: Settings, n_envs: int = 1) -> Non
         )
 
 
-def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
+def _train_env(next_state, slip_next, slip, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
                alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
     """Episodes [ep0, ep1) of one environment; returns the steps taken.
 
     Written as a plain per-step loop: numba compiles it, and interpreted it is
-    the reference implementation.
+    the reference implementation. A forward move slips (`core.sim.world`)
+    only when slip > 0, and only then draws: slip 0 is the deterministic
+    world draw for draw.
     """
     n_hist = hist.shape[2]
     n_starts = starts.shape[0]
@@ -151,6 +153,12 @@ def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, m
                                 break
                             pick -= 1
             s2 = next_state[s, a]
+            if slip > 0.0 and a == 2:
+                u = rng.random()
+                if u < 0.5 * slip:
+                    s2 = slip_next[s, 0]
+                elif u < slip:
+                    s2 = slip_next[s, 1]
             c2 = cell_of[s2]
             done = True
             if c2 == goal:
@@ -229,6 +237,9 @@ def train_batch(
     interpreted reference (same draws, same tables, much slower).
     """
     cfg = settings.train
+    if not isinstance(cfg.episodes, int):
+        raise TypeError("train.episodes must be resolved (core.sim.budget.resolve_budget) before training")
+    slip = float(settings.world.slip)
     kernel = kernel or compiled_kernel()
     E, S = len(envs), world.n_states
     check_table_memory(world, settings, 1)
@@ -245,7 +256,7 @@ def train_batch(
         for ep0 in range(0, cfg.episodes, _EPISODE_CHUNK):
             ep1 = min(ep0 + _EPISODE_CHUNK, cfg.episodes)
             steps[i] += kernel(
-                world.next_state, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
+                world.next_state, world.slip_next, slip, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
                 cfg.max_steps, cfg.alpha, cfg.gamma, cfg.epsilon, streams[i],
                 tables.q[i], tables.visits[i], last_ep[i], tables.w_n[i], tables.w_mean[i],
                 tables.w_m2[i], tables.hist[i], tables.hist_n[i],

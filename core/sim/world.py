@@ -23,9 +23,16 @@ oracle, the round engine and the Gymnasium environment all run on it.
 * **Episode end.** Entering the goal or the trap ends the episode
   (terminal); a cap on actions per episode (`train.max_steps` in training)
   truncates it without making it terminal.
-* **Dynamics.** Deterministic: `World.next_state[s, a]`. The goal and the
-  trap differ per environment while the table does not: terminals are
-  applied from the environment's cells (`World.step`).
+* **Dynamics.** Deterministic by default: `World.next_state[s, a]`. The
+  goal and the trap differ per environment while the table does not:
+  terminals are applied from the environment's cells (`World.step`).
+* **Slip** (`world.slip`, default 0). With probability p a forward move
+  goes astray: to the cell one heading to the left of the robot's heading
+  (probability p/2) or one to the right (p/2), as if that heading's forward
+  move had been taken, and the heading stays what it was
+  (`World.slip_next[s, 0]` and `[s, 1]`; blocked or off the grid leaves the
+  robot where it is). Turns never slip. With p = 0 nothing is drawn, so a
+  run without slip is the deterministic world exactly.
 """
 
 from __future__ import annotations
@@ -95,21 +102,53 @@ class World:
         """Free-cell mask, by cell index."""
         self.next_state = self._build_table()
         """next_state[s, a] for every state and action (ignoring terminals)."""
+        self.slip_next = np.stack([self._forward(-1), self._forward(+1)], axis=1)
+        """slip_next[s, 0 | 1]: where a forward move that slips left | right lands (heading kept)."""
 
-    def _build_table(self) -> np.ndarray:
-        table = np.empty((self.n_states, 3), dtype=np.int64)
+    def _forward(self, turn: int) -> np.ndarray:
+        """Forward along heading (h + turn), keeping heading h; blocked moves stay."""
         row = self.cell_of // self.cols
         col = self.cell_of % self.cols
         h = self.heading_of
-        table[:, L] = self.cell_of * N_HEADINGS + (h - 1) % N_HEADINGS
-        table[:, R] = self.cell_of * N_HEADINGS + (h + 1) % N_HEADINGS
-        nr = row + np.asarray(DROW)[h]
-        nc = col + np.asarray(DCOL)[h]
+        d = (h + turn) % N_HEADINGS
+        nr = row + np.asarray(DROW)[d]
+        nc = col + np.asarray(DCOL)[d]
         inside = (nr >= 0) & (nr < self.rows) & (nc >= 0) & (nc < self.cols)
         target = np.where(inside, nr * self.cols + nc, 0)
         ok = inside & self.free[target]
-        table[:, F] = np.where(ok, target * N_HEADINGS + h, np.arange(self.n_states))
+        return np.where(ok, target * N_HEADINGS + h, np.arange(self.n_states))
+
+    def _build_table(self) -> np.ndarray:
+        table = np.empty((self.n_states, 3), dtype=np.int64)
+        h = self.heading_of
+        table[:, L] = self.cell_of * N_HEADINGS + (h - 1) % N_HEADINGS
+        table[:, R] = self.cell_of * N_HEADINGS + (h + 1) % N_HEADINGS
+        table[:, F] = self._forward(0)
         return table
+
+    def outcomes(self, state: int, action: int, slip: float = 0.0) -> list[tuple[int, float]]:
+        """[(next state, probability)] of one action (terminals not applied)."""
+        nxt = int(self.next_state[state, action])
+        if action != F or slip <= 0.0:
+            return [(nxt, 1.0)]
+        return [(nxt, 1.0 - slip), (int(self.slip_next[state, 0]), slip / 2), (int(self.slip_next[state, 1]), slip / 2)]
+
+    def sample_next(self, state: int, action: int, slip: float, u: float) -> int:
+        """The next state of one action given a uniform draw u in [0, 1) (used only for a forward move with slip)."""
+        if action == F and slip > 0.0:
+            if u < 0.5 * slip:
+                return int(self.slip_next[state, 0])
+            if u < slip:
+                return int(self.slip_next[state, 1])
+        return int(self.next_state[state, action])
+
+    def reversed(self) -> tuple[np.ndarray, np.ndarray]:
+        """Predecessors of every state (CSR: pred[ptr[s]:ptr[s + 1]]), built once."""
+        if getattr(self, "_reversed", None) is None:
+            from core.sim.kernels import reverse_edges
+
+            self._reversed = reverse_edges(self.next_state)
+        return self._reversed
 
     def cell_index(self, cell: tuple[int, int]) -> int:
         """Cell index of (row, col)."""

@@ -1,0 +1,408 @@
+"""Compiled loops of the oracle, the metrics and the evaluation (numba, like the training kernel).
+
+Each function here is a plain per-element loop over one environment or one
+block of states: numba compiles it (`compiled`), and interpreted it is the
+reference the tests compare against. They replace numpy passes over whole
+(E, S) batches whose cost grew with the maze (a Bellman-Ford sweep per
+distance step, an argsort per flagged fraction, a Python loop per tie group)
+by work that grows with the states actually involved. Every result is
+exactly what the numpy version gave: same integers, same floating-point
+operations in the same order.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+import numpy as np
+
+INF = np.iinfo(np.int64).max
+
+_compiled: dict[str, Callable] = {}
+_lock = threading.Lock()
+
+
+def compiled(fn: Callable) -> Callable:
+    """The numba-compiled version of one of this module's functions (cached on disk)."""
+    with _lock:
+        out = _compiled.get(fn.__name__)
+        if out is None:
+            import numba
+
+            out = numba.njit(cache=True, nogil=True)(fn)
+            _compiled[fn.__name__] = out
+        return out
+
+
+# --- reversed transitions and shortest paths ---------------------------------------------
+
+
+def reverse_edges(next_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """CSR of the reversed transition graph: predecessors of s are pred[ptr[s]:ptr[s + 1]]."""
+    S = next_state.shape[0]
+    dst = next_state.reshape(-1)
+    src = np.repeat(np.arange(S, dtype=np.int64), next_state.shape[1])
+    order = np.argsort(dst, kind="stable")
+    ptr = np.zeros(S + 1, dtype=np.int64)
+    np.cumsum(np.bincount(dst, minlength=S), out=ptr[1:])
+    return ptr, src[order]
+
+
+def bfs_shortest(next_state, ptr, pred, cell_of, goal, trap, dist, optimal, queue):
+    """Actions to the goal under optimal play (-1: unreachable) and an optimal action, one environment.
+
+    Breadth-first from the goal over reversed transitions; the goal and trap
+    states themselves are terminal (-1), and no route enters the trap. The
+    optimal action is the lowest-index action (L, R, F) of least
+    1 + (0 at the goal | -1 never at the trap | distance of the next state).
+    """
+    S = next_state.shape[0]
+    for s in range(S):
+        dist[s] = -1
+    head = 0
+    tail = 0
+    for s in range(S):
+        if cell_of[s] == goal:
+            for j in range(ptr[s], ptr[s + 1]):
+                p = pred[j]
+                c = cell_of[p]
+                if c != goal and c != trap and dist[p] < 0:
+                    dist[p] = 1
+                    queue[tail] = p
+                    tail += 1
+    while head < tail:
+        s = queue[head]
+        head += 1
+        d = dist[s] + 1
+        for j in range(ptr[s], ptr[s + 1]):
+            p = pred[j]
+            c = cell_of[p]
+            if c != goal and c != trap and dist[p] < 0:
+                dist[p] = d
+                queue[tail] = p
+                tail += 1
+    for s in range(S):
+        best = INF
+        arg = 0
+        for a in range(next_state.shape[1]):
+            n = next_state[s, a]
+            c = cell_of[n]
+            if c == goal:
+                v = 1
+            elif c == trap or dist[n] < 0:
+                v = INF
+            else:
+                v = 1 + dist[n]
+            if v < best:
+                best = v
+                arg = a
+        optimal[s] = arg
+
+
+def slip_q_values(next_state, slip_next, slip, cell_of, goal, trap, gamma, order, q, tol, max_sweeps):
+    """Optimal Q on the slipping dynamics, one environment (Gauss-Seidel value iteration).
+
+    Rewards as in training (+100 goal, -100 trap, -1 otherwise; the goal and
+    the trap end the episode); states are swept in `order` (nearest the goal
+    first), which makes the values settle in a few sweeps. Returns the sweeps taken.
+    """
+    S = next_state.shape[0]
+    v = np.zeros(S)
+    sweeps = 0
+    for _ in range(max_sweeps):
+        sweeps += 1
+        change = 0.0
+        for i in range(S):
+            s = order[i]
+            best = -np.inf
+            for a in range(3):
+                if a == 2 and slip > 0.0:
+                    total = 0.0
+                    for k in range(3):
+                        if k == 0:
+                            n = next_state[s, 2]
+                            p = 1.0 - slip
+                        else:
+                            n = slip_next[s, k - 1]
+                            p = 0.5 * slip
+                        c = cell_of[n]
+                        if c == goal:
+                            total += p * 100.0
+                        elif c == trap:
+                            total += p * -100.0
+                        else:
+                            total += p * (-1.0 + gamma * v[n])
+                else:
+                    n = next_state[s, a]
+                    c = cell_of[n]
+                    if c == goal:
+                        total = 100.0
+                    elif c == trap:
+                        total = -100.0
+                    else:
+                        total = -1.0 + gamma * v[n]
+                q[s, a] = total
+                if total > best:
+                    best = total
+            if abs(best - v[s]) > change:
+                change = abs(best - v[s])
+            v[s] = best
+        if change < tol:
+            break
+    return sweeps
+
+
+# --- accuracy of the greedy policy ---------------------------------------------------------
+
+
+def greedy_steps(next_state, cell_of, goal, trap, actions, steps, status, path):
+    """Actions the greedy rollout from each state needs to enter the goal (INF: trap or loop), one environment.
+
+    The deterministic rollout is a walk on a functional graph, so each state
+    is resolved once: a walk stops at a resolved state, the goal, the trap
+    or a state already on the walk (a loop), and every state on it is then set.
+    """
+    S = next_state.shape[0]
+    for s in range(S):
+        status[s] = 0
+    for s0 in range(S):
+        if status[s0] == 2:
+            continue
+        n_path = 0
+        s = s0
+        val = INF
+        while True:
+            if status[s] == 2:
+                val = steps[s]
+                break
+            if status[s] == 1:
+                val = INF
+                break
+            status[s] = 1
+            path[n_path] = s
+            n_path += 1
+            n = next_state[s, actions[s]]
+            c = cell_of[n]
+            if c == goal:
+                val = 0
+                break
+            if c == trap:
+                val = INF
+                break
+            s = n
+        for i in range(n_path - 1, -1, -1):
+            if val != INF:
+                val += 1
+            steps[path[i]] = val
+            status[path[i]] = 2
+
+
+def slip_reach_probability(next_state, slip_next, slip, cell_of, goal, trap, actions, horizon, p, work):
+    """Probability that the greedy policy enters the goal within `horizon` actions, one environment, slipping."""
+    S = next_state.shape[0]
+    for s in range(S):
+        p[s] = 0.0
+    for _ in range(horizon):
+        for s in range(S):
+            a = actions[s]
+            if a == 2 and slip > 0.0:
+                total = 0.0
+                for k in range(3):
+                    if k == 0:
+                        n = next_state[s, 2]
+                        w = 1.0 - slip
+                    else:
+                        n = slip_next[s, k - 1]
+                        w = 0.5 * slip
+                    c = cell_of[n]
+                    if c == goal:
+                        total += w
+                    elif c != trap:
+                        total += w * p[n]
+            else:
+                n = next_state[s, a]
+                c = cell_of[n]
+                if c == goal:
+                    total = 1.0
+                elif c == trap:
+                    total = 0.0
+                else:
+                    total = p[n]
+            work[s] = total
+        for s in range(S):
+            p[s] = work[s]
+
+
+# --- supervised rollouts -------------------------------------------------------------------
+
+
+def supervised_rollouts(next_state, slip_next, slip, cell_of, pos, goals, traps, actions, optimal, accurate, key,
+                        threshold, starts, max_steps, u, e0, e1, out):
+    """Rollouts where the robot acts unless key < threshold, and then a supervisor takes the optimal action.
+
+    For environments [e0, e1): out[e] = (robot actions, human actions, goals
+    reached, robot actions in inaccurate states). Per-state arrays are read
+    at [e, pos[s]]. u[e - e0, i, t] is the uniform draw of step t of rollout
+    i, read only for a forward move with slip > 0.
+    """
+    n_starts = starts.shape[1]
+    for e in range(e0, e1):
+        goal = goals[e]
+        trap = traps[e]
+        robot = 0
+        human = 0
+        reached = 0
+        wrong = 0
+        for i in range(n_starts):
+            s = starts[e, i]
+            for t in range(max_steps):
+                j = pos[s]
+                if key[e, j] < threshold:
+                    a = optimal[e, j]
+                    human += 1
+                else:
+                    a = actions[e, j]
+                    robot += 1
+                    if not accurate[e, j]:
+                        wrong += 1
+                n = next_state[s, a]
+                if a == 2 and slip > 0.0:
+                    r = u[e - e0, i, t]
+                    if r < 0.5 * slip:
+                        n = slip_next[s, 0]
+                    elif r < slip:
+                        n = slip_next[s, 1]
+                c = cell_of[n]
+                if c == goal:
+                    reached += 1
+                    break
+                if c == trap:
+                    break
+                s = n
+        out[e, 0] = robot
+        out[e, 1] = human
+        out[e, 2] = reached
+        out[e, 3] = wrong
+
+
+# --- the trigger, its sweep and AUROC from one sort ---------------------------------------------
+
+
+def rank_stats(scores, states, accurate, ks, flag_k, flagged, counts):
+    """One environment's least-confident order, used for the trigger, the sweep and AUROC.
+
+    states: the evaluable states; they are ordered by score, ties by state
+    index (a stable sort), and the first k of that order are the flagged
+    ones. counts[j] = (tp, fn, tn, fp) with the first ks[j] flagged;
+    flagged[s] is set for the first flag_k. Returns the AUROC of score for
+    'accurate' (ties count half; NaN without both classes).
+    """
+    n = states.shape[0]
+    vals = np.empty(n)
+    for i in range(n):
+        vals[i] = scores[states[i]]
+    order = np.argsort(vals, kind="mergesort")
+    cum = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        cum[i + 1] = cum[i] + (1 if accurate[states[order[i]]] else 0)
+    n_pos = cum[n]
+    for j in range(ks.shape[0]):
+        k = ks[j]
+        counts[j, 0] = n_pos - cum[k]
+        counts[j, 1] = cum[k]
+        counts[j, 2] = k - cum[k]
+        counts[j, 3] = (n - k) - (n_pos - cum[k])
+    for i in range(flag_k):
+        flagged[states[order[i]]] = True
+    n_neg = n - n_pos
+    if n_pos == 0 or n_neg == 0:
+        return np.nan
+    rank_sum = 0.0
+    lo = 0
+    while lo < n:
+        hi = lo + 1
+        while hi < n and vals[order[hi]] == vals[order[lo]]:
+            hi += 1
+        rank = (lo + 1 + hi) / 2
+        for i in range(lo, hi):
+            if accurate[states[order[i]]]:
+                rank_sum += rank
+        lo = hi
+    return (rank_sum - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg)
+
+
+# --- historical UCB ------------------------------------------------------------------------
+
+
+def hucb_block(flat_h, flat_n, idx, u, group, samples, lo, gamma, out, means):
+    """Bootstrap upper bounds of the histories flat_h[idx] from the uniform draws u (len(idx) * samples * group).
+
+    The same arithmetic as the numpy form: pick = min(int(u * n), n - 1),
+    the mean of each group (summed left to right, then divided), and the
+    linear-interpolation percentile at virtual index lo + gamma of the sorted means.
+    """
+    k = 0
+    for r in range(idx.shape[0]):
+        row = idx[r]
+        n = flat_n[row]
+        for b in range(samples):
+            total = 0.0
+            for g in range(group):
+                pick = int(u[k] * n)
+                if pick > n - 1:
+                    pick = n - 1
+                k += 1
+                if g == 0:
+                    total = flat_h[row, pick]
+                else:
+                    total += flat_h[row, pick]
+            means[b] = total / group
+        means.sort()
+        a = means[lo]
+        b = means[lo + 1] if lo + 1 < samples else a
+        diff = b - a
+        if gamma >= 0.5:
+            out[row] = b - diff * (1 - gamma)
+        else:
+            out[row] = a + diff * gamma
+
+
+def percentile_index(n: int, percentile: float) -> tuple[int, float]:
+    """(lower index, weight) of numpy's linear-interpolation percentile of n sorted values."""
+    q = np.true_divide(np.float64(percentile), 100)
+    virtual = (n - 1) * q
+    lower = np.floor(virtual)
+    gamma = float(virtual - lower)
+    lo = int(lower)
+    if lo >= n - 1:
+        return n - 1, 0.0
+    return max(lo, 0), gamma
+
+
+# --- environment draws ------------------------------------------------------------------------
+
+
+def cell_reachable(neighbours, start, goal, blocked, seen, queue):
+    """Can the robot drive from cell `start` to cell `goal` without entering `blocked` (8-neighbour moves)?"""
+    if start == goal:
+        return True
+    for i in range(seen.shape[0]):
+        seen[i] = False
+    seen[start] = True
+    head = 0
+    tail = 1
+    queue[0] = start
+    while head < tail:
+        c = queue[head]
+        head += 1
+        for j in range(neighbours.shape[1]):
+            m = neighbours[c, j]
+            if m < 0 or seen[m] or m == blocked:
+                continue
+            if m == goal:
+                return True
+            seen[m] = True
+            queue[tail] = m
+            tail += 1
+    return False
