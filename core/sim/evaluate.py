@@ -22,7 +22,7 @@ from core.sim.kernels import compiled, rank_stats
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import (evaluable_masks, reach_probability, rollout_accuracy, supervisor_actions,
                              terminal_cells)
-from core.sim.rules import RULES, Calibration, Counts, Fit, FractionTrigger, run_rollouts
+from core.sim.rules import RULES, Calibration, Counts, Fit, FractionTrigger, run_rollouts, thread_map
 from core.sim.train import train_batch, table_bytes
 from core.sim.trigger import flag_unconfident  # noqa: F401  (part of this module's interface)
 from core.sim.world import EnvSpec, World, draw_envs
@@ -229,17 +229,16 @@ class CalibrationStore:
 
 def fit_rules(store: CalibrationStore | None, settings: Settings, u_of) -> dict[str, dict[str, Fit | None]]:
     """rule -> metric -> Fit (None for a calibrated rule without calibration environments)."""
-    out: dict[str, dict[str, Fit | None]] = {}
-    for rule_name, rule in RULES.items():
-        out[rule_name] = {}
-        for metric in METRICS:
-            if not rule.calibrated:
-                out[rule_name][metric] = rule.fit(None, settings.handover)
-            elif store is None or len(store.goals) == 0 or settings.evaluate.autonomy_starts == 0:
-                out[rule_name][metric] = None
-            else:
-                out[rule_name][metric] = rule.fit(store.calibration(metric, settings, u_of), settings.handover)
-    return out
+    usable = store is not None and len(store.goals) > 0 and settings.evaluate.autonomy_starts > 0
+
+    def fit_metric(metric: str) -> dict[str, Fit | None]:
+        cal = store.calibration(metric, settings, u_of) if usable else None  # shared: rollouts are cached
+        return {name: (rule.fit(None, settings.handover) if not rule.calibrated
+                       else rule.fit(cal, settings.handover) if usable else None)
+                for name, rule in RULES.items()}
+
+    by_metric = dict(zip(METRICS, thread_map(fit_metric, list(METRICS))))
+    return {name: {metric: by_metric[metric][name] for metric in METRICS} for name in RULES}
 
 
 def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None = None) -> dict:
@@ -318,28 +317,33 @@ def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Setting
     whose counts under every rule are returned under "rules". store: the
     calibration store these (calibration) environments go into, at store_at.
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     ev = settings.evaluate
     slip = settings.world.slip
     E, S = len(envs), world.n_states
-    actions = greedy_actions(tables.q)
-    evaluable = evaluable_masks(world, envs)
-    if slip > 0.0:
-        reach = reach_probability(world, envs, actions, ev.horizon, slip)
-        accurate = reach >= 0.5
-        expected = np.where(evaluable, reach, 0.0).sum(axis=1) / evaluable.sum(axis=1)
-    else:
-        accurate = rollout_accuracy(world, envs, actions, ev.horizon)
-    _, optimal = supervisor_actions(world, envs, settings.train.gamma, slip)
-    acc = (accurate & evaluable).sum(axis=1) / evaluable.sum(axis=1)
-    if slip <= 0.0:
-        expected = acc
-    scores = compute_scores(tables, settings, metric_rng)
+    with ThreadPoolExecutor(max_workers=1) as background:
+        # The metrics (HUCB's bootstrap above all) on one core, the oracle on the other.
+        pending = background.submit(compute_scores, tables, settings, metric_rng)
+        actions = greedy_actions(tables.q)
+        evaluable = evaluable_masks(world, envs)
+        if slip > 0.0:
+            reach = reach_probability(world, envs, actions, ev.horizon, slip)
+            accurate = reach >= 0.5
+            expected = np.where(evaluable, reach, 0.0).sum(axis=1) / evaluable.sum(axis=1)
+        else:
+            accurate = rollout_accuracy(world, envs, actions, ev.horizon)
+        _, optimal = supervisor_actions(world, envs, settings.train.gamma, slip)
+        acc = (accurate & evaluable).sum(axis=1) / evaluable.sum(axis=1)
+        if slip <= 0.0:
+            expected = acc
+        scores = pending.result()
     fractions = (settings.handover.fraction,) + tuple(ev.sweep)
-    out: dict[str, dict[str, np.ndarray]] = {}
     kernel = compiled(rank_stats)
     n_eval = evaluable.sum(axis=1)
     ks = np.stack([np.ceil(f * n_eval - 1e-9).astype(np.int64) for f in fractions], axis=1)  # (E, 1 + sweep)
-    for name, sc in scores.items():
+    def one_metric(name: str) -> dict[str, np.ndarray]:
+        sc = scores[name]
         flagged = np.zeros((E, S), dtype=bool)
         counts = np.zeros((E, len(fractions), 4), dtype=np.int64)
         auc = np.full(E, np.nan)
@@ -360,7 +364,10 @@ def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Setting
             r = rates({"tp": c[:, 0], "fn": c[:, 1], "tn": c[:, 2], "fp": c[:, 3]})
             entry[f"sweep_tpr_{f}"] = r["tpr"]
             entry[f"sweep_tnr_{f}"] = r["tnr"]
-        out[name] = entry
+        return entry
+
+    names = list(scores)
+    out = dict(zip(names, thread_map(one_metric, names)))  # metric by metric, side by side
     result = {"accuracy": acc, "expected_accuracy": expected, "metrics": out}
     if store is not None:
         store.put(store_at, world, envs, actions, optimal, accurate & evaluable, evaluable, scores, starts)
@@ -374,24 +381,26 @@ def rule_counts(world, envs, fits, fraction_entries, scores, actions, optimal, a
                 settings, u_of) -> dict:
     """rule -> metric -> per-environment confusion and rollout counts on these (held-out) environments."""
     ev = settings.evaluate
-    out: dict = {}
-    for rule_name, by_metric in fits.items():
-        out[rule_name] = {}
-        for name, fit in by_metric.items():
-            if fit is None:
-                continue
-            if isinstance(fit.trigger, FractionTrigger) and fit.trigger.fraction == settings.handover.fraction:
-                e = fraction_entries[name]  # the protocol's own trigger: already counted
-                out[rule_name][name] = {k: e[k] for k in ("tp", "fn", "tn", "fp", "robot_actions", "human_actions",
-                                                           "goals", "wrong_actions")}
-                continue
-            flagged = fit.trigger.flag(scores[name], evaluable)
-            c = confusion(accurate, flagged, evaluable)
-            auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
-                                     ev.autonomy_max_steps, None, None if starts is None else starts.get(name),
-                                     accurate, settings.world.slip, u_of)
-            out[rule_name][name] = {**c, "robot_actions": auto["robot"], "human_actions": auto["human"],
-                                    "goals": auto["goals"], "wrong_actions": auto["wrong"]}
+
+    def one(job: tuple[str, str]):
+        rule_name, name = job
+        fit = fits[rule_name][name]
+        if isinstance(fit.trigger, FractionTrigger) and fit.trigger.fraction == settings.handover.fraction:
+            e = fraction_entries[name]  # the protocol's own trigger: already counted
+            return {k: e[k] for k in ("tp", "fn", "tn", "fp", "robot_actions", "human_actions", "goals",
+                                      "wrong_actions")}
+        flagged = fit.trigger.flag(scores[name], evaluable)
+        c = confusion(accurate, flagged, evaluable)
+        auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
+                                 ev.autonomy_max_steps, None, None if starts is None else starts.get(name),
+                                 accurate, settings.world.slip, u_of)
+        return {**c, "robot_actions": auto["robot"], "human_actions": auto["human"], "goals": auto["goals"],
+                "wrong_actions": auto["wrong"]}
+
+    jobs = [(r, m) for r, by_metric in fits.items() for m, fit in by_metric.items() if fit is not None]
+    out: dict = {r: {} for r in fits}
+    for (r, m), counts in zip(jobs, thread_map(one, jobs)):
+        out[r][m] = counts
     return out
 
 

@@ -9,6 +9,7 @@ seed) always gives the same map.
 
 from __future__ import annotations
 
+import json
 from collections import deque
 
 import numpy as np
@@ -77,10 +78,11 @@ def generate_yaml(rows: int, cols: int, density: float = 0.2, seed: int = 0, nam
     name = name or layout_name(rows, cols, density, seed)
     body = "\n".join(f"  {row}" for row in grid)
     return (
-        f"name: {name}\n"
-        f"description: Random {rows} x {cols} maze (obstacle density {density:g}, seed {seed}; "
-        f"{walls} obstacle cells after walling up what the start cannot reach); goal and trap drawn "
-        f"per environment. Made by handover layouts generate.\n"
+        f"name: {json.dumps(name)}\n"
+        "description: " + json.dumps(
+            f"Random {rows} x {cols} maze (obstacle density {density:g}, seed {seed}; {walls} obstacle cells "
+            "after walling up what the start cannot reach); goal and trap drawn per environment. Made by "
+            "handover layouts generate.") + "\n"
         "start_heading: N\n"
         f"map: |\n{body}\n"
     )

@@ -406,3 +406,85 @@ def cell_reachable(neighbours, start, goal, blocked, seen, queue):
             queue[tail] = m
             tail += 1
     return False
+
+
+# --- metrics --------------------------------------------------------------------------------
+
+
+def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, rng, out, means):
+    """HUCB upper bound of every state's greedy action, the draws taken from rng in state order.
+
+    hist (R, 3, N), hist_n (R, 3), q (R, 3) for R = E * S states in order; the
+    greedy action is the first best. A state whose greedy action has fewer
+    than `group` recorded values gets NaN and draws nothing; every other one
+    draws samples * group uniforms, exactly the numpy form's order.
+    """
+    R = q.shape[0]
+    N = hist.shape[2]
+    for row in range(R):
+        a = 0
+        if q[row, 1] > q[row, a]:
+            a = 1
+        if q[row, 2] > q[row, a]:
+            a = 2
+        n = hist_n[row, a]
+        if n > N:
+            n = N
+        if n < group:
+            out[row] = np.nan
+            continue
+        for b in range(samples):
+            total = 0.0
+            for g in range(group):
+                pick = int(rng.random() * n)
+                if pick > n - 1:
+                    pick = n - 1
+                if g == 0:
+                    total = hist[row, a, pick]
+                else:
+                    total += hist[row, a, pick]
+            means[b] = total / group
+        means.sort()
+        x = means[lo]
+        y = means[lo + 1] if lo + 1 < samples else x
+        diff = y - x
+        if gamma >= 0.5:
+            out[row] = y - diff * (1 - gamma)
+        else:
+            out[row] = x + diff * gamma
+
+
+def gap_rows(values, out):
+    """Best minus second-best of each row of 3 (the sorted form's part[-1] - part[-2])."""
+    for r in range(values.shape[0]):
+        a = values[r, 0]
+        b = values[r, 1]
+        c = values[r, 2]
+        if a < b:
+            a, b = b, a
+        if b < c:
+            b, c = c, b
+        if a < b:
+            a, b = b, a
+        out[r] = a - b
+
+
+def gaussian_gap_rows(w_mean, w_m2, w_n, z, out, upper):
+    """Choice difficulty on mean + z * std of each Q stream (population std; 0 before an update)."""
+    for r in range(w_mean.shape[0]):
+        for k in range(3):
+            n = w_n[r, k]
+            var = w_m2[r, k] / n if n > 0 else 0.0
+            if var < 0.0:
+                var = 0.0
+            upper[k] = w_mean[r, k] + z * np.sqrt(var)
+        a = upper[0]
+        b = upper[1]
+        c = upper[2]
+        if a < b:
+            a, b = b, a
+        if b < c:
+            b, c = c, b
+        if a < b:
+            a, b = b, a
+        out[r] = a - b

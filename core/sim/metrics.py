@@ -51,10 +51,18 @@ def count_of_examples(tables: TrainedTables, settings: Settings, rng: np.random.
     return tables.visits.astype(np.float64)
 
 
+def _rows(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x).reshape(-1, x.shape[-1])
+
+
 @register("choice_difficulty")
 def choice_difficulty(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
     """Best minus second-best Q(s, .) (paper III-C(2))."""
-    return gap_top2(tables.q)
+    from core.sim.kernels import compiled, gap_rows
+
+    out = np.empty(tables.q.shape[:-1])
+    compiled(gap_rows)(_rows(tables.q), out.reshape(-1))
+    return out
 
 
 def gaussian_upper(tables: TrainedTables, z: float) -> np.ndarray:
@@ -66,8 +74,13 @@ def gaussian_upper(tables: TrainedTables, z: float) -> np.ndarray:
 
 @register("gaussian_choice_difficulty")
 def gaussian_choice_difficulty(tables: TrainedTables, settings: Settings, rng: np.random.Generator) -> np.ndarray:
-    """Choice difficulty on the Gaussian upper values (paper III-C(3))."""
-    return gap_top2(gaussian_upper(tables, settings.gaussian.z))
+    """Choice difficulty on the Gaussian upper values (paper III-C(3)); one compiled pass (`gaussian_upper` spelled out)."""
+    from core.sim.kernels import compiled, gaussian_gap_rows
+
+    out = np.empty(tables.q.shape[:-1])
+    compiled(gaussian_gap_rows)(_rows(tables.w_mean), _rows(tables.w_m2), _rows(tables.w_n),
+                                float(settings.gaussian.z), out.reshape(-1), np.empty(3))
+    return out
 
 
 def hucb_bound(history: np.ndarray, n_valid: np.ndarray, group: int, samples: int, percentile: float,
@@ -109,12 +122,19 @@ def historical_ucb(tables: TrainedTables, settings: Settings, rng: np.random.Gen
     signed: -(UCB - Q); absolute: -|Q - UCB|. Fewer than k recorded values: -inf
     (least confident).
     """
+    from core.sim.kernels import compiled, hucb_greedy, percentile_index
+
     h = settings.hucb
+    samples = settings.hucb_samples
     a = greedy_actions(tables.q)[..., None]
     q = np.take_along_axis(tables.q, a, axis=-1)[..., 0]
-    hist = np.take_along_axis(tables.hist, a[..., None], axis=-2)[..., 0, :]
-    n = np.take_along_axis(tables.hist_n, a, axis=-1)[..., 0]
-    ucb = hucb_bound(hist, n, h.group, settings.hucb_samples, h.percentile, rng)
+    lo, weight = percentile_index(samples, h.percentile)
+    ucb = np.empty(q.shape)
+    N = tables.hist.shape[-1]
+    # The greedy action's history is read in place (no (E, S, N) copy); the
+    # draws are the same stream, in the same order, as `hucb_bound` takes them.
+    compiled(hucb_greedy)(np.ascontiguousarray(tables.hist).reshape(-1, 3, N), _rows(tables.hist_n), _rows(tables.q),
+                          h.group, samples, lo, weight, rng, ucb.reshape(-1), np.empty(samples))
     gap = ucb - q if h.score == "signed" else np.abs(q - ucb)
     return np.where(np.isnan(ucb), -np.inf, -gap)
 

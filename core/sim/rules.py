@@ -122,7 +122,7 @@ class Counts:
 
 
 def run_rollouts(world, pos, goals, traps, actions, optimal, accurate, key, threshold, starts, max_steps,
-                 slip=0.0, u_of: Callable[[int], np.ndarray] | None = None, workers: int | None = None) -> np.ndarray:
+                 slip=0.0, u_of: Callable[[int], np.ndarray] | None = None) -> np.ndarray:
     """(E, 4) supervised-rollout counts per environment (`kernels.supervised_rollouts`).
 
     Arrays are indexed [e, pos[s]]; the robot is flagged where key < threshold.
@@ -132,22 +132,19 @@ def run_rollouts(world, pos, goals, traps, actions, optimal, accurate, key, thre
     out = np.zeros((E, 4), dtype=np.int64)
     if E == 0 or starts.shape[1] == 0:
         return out
-    kernel = compiled(supervised_rollouts)
+    kernel = compiled(supervised_rollouts)  # releases the GIL: callers run metrics side by side
     args = (world.next_state, world.slip_next, float(slip), world.cell_of, pos, goals, traps, actions, optimal,
             accurate, key, float(threshold), starts, int(max_steps))
     if slip > 0.0:
         for e in range(E):
             kernel(*args, u_of(e)[None], e, e + 1, out)
         return out
-    dummy = np.zeros((1, 1, 1))
-    workers = max(1, min(workers or os.cpu_count() or 1, E))
-    if workers == 1 or E * starts.shape[1] < 2000:
-        kernel(*args, dummy, 0, E, out)
-        return out
-    bounds = np.linspace(0, E, workers + 1).astype(int)
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        list(pool.map(lambda i: kernel(*args, dummy, bounds[i], bounds[i + 1], out), range(workers)))
+    kernel(*args, np.zeros((1, 1, 1)), 0, E, out)
     return out
+
+
+MAX_CANDIDATES = 4096
+"""Most thresholds a calibrated rule chooses among (`Calibration.candidates`)."""
 
 
 @dataclass
@@ -198,9 +195,17 @@ class Calibration:
         return self._cache[key]
 
     def candidates(self) -> np.ndarray:
-        """The distinct scores of the evaluable states, ascending: the thresholds worth trying (plus +inf)."""
+        """The thresholds worth trying (plus +inf), ascending.
+
+        The distinct scores of the evaluable states, or, when there are more
+        than MAX_CANDIDATES, that many order statistics evenly spaced through
+        them: a resolution of 1/4096 of the calibration states, fine enough
+        for any target, keeps each search to a dozen rollout sets.
+        """
         if "cands" not in self._cache:
-            v = self.scores[~np.isnan(self.scores)]
+            v = np.sort(self.scores[~np.isnan(self.scores)])
+            if len(v) > MAX_CANDIDATES:
+                v = v[np.linspace(0, len(v) - 1, MAX_CANDIDATES).astype(np.int64)]
             self._cache["cands"] = np.unique(v)
         return self._cache["cands"]
 
@@ -232,9 +237,18 @@ def clopper_pearson_upper(successes: int, trials: int, confidence: float) -> flo
         return 0.0
     if successes >= trials:
         return 1.0
-    from scipy.stats import beta
+    from scipy.special import betaincinv  # the Beta quantile, without importing all of scipy.stats
 
-    return float(beta.ppf(confidence, successes + 1, trials - successes))
+    return float(betaincinv(successes + 1, trials - successes, confidence))
+
+
+def thread_map(fn: Callable, items: list) -> list:
+    """[fn(x) for x in items] on one thread per core: the compiled kernels release the GIL."""
+    workers = min(len(items), os.cpu_count() or 1)
+    if workers <= 1:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, items))
 
 
 # --- rules ----------------------------------------------------------------------------------
@@ -358,8 +372,8 @@ class CostRule(ThresholdRule):
     """The threshold of least expected cost per 100 actions on the calibration environments."""
 
     name = "cost"
-    GRID = 32
-    """Thresholds at the 0/32 .. 32/32 quantiles of the distinct scores are tried first."""
+    GRID = 16
+    """Thresholds at the 0/16 .. 16/16 quantiles of the candidates are tried first."""
 
     def fit(self, cal: Calibration | None, cfg: Any) -> Fit:
         cands = cal.candidates()
@@ -387,3 +401,46 @@ class CostRule(ThresholdRule):
         k = min(tried, key=lambda k: (tried[k], k))
         t = threshold_at(cands, k)
         return Fit(ThresholdTrigger(t), _summary(cal, t, cfg))
+
+
+# --- one trained policy (the study, the demo) ------------------------------------------------
+
+CALIBRATION_STREAM = 41
+"""Stream number of a policy's calibration rollouts: default_rng([policy seed, 41])."""
+
+
+def policy_calibration(policy: Any, metric: str, n_starts: int = 100, max_steps: int = 100) -> Calibration:
+    """A calibration set made of one trained policy (the study's): its own environment.
+
+    `n_starts` rollouts from evaluable states drawn with
+    default_rng([policy.seed, CALIBRATION_STREAM]), supervised as in the
+    evaluation, scored with the policy's oracle accuracy. The threshold is
+    fitted to the environment it will run in (in-sample: there is no other),
+    so a target is met there by construction, up to the rollouts' sampling.
+    """
+    world = policy.world()
+    S = world.n_states
+    evaluable = np.asarray(policy.evaluable, dtype=bool)
+    states = np.flatnonzero(evaluable)
+    rng = np.random.default_rng([int(policy.seed), CALIBRATION_STREAM])
+    starts = states[rng.integers(0, len(states), size=n_starts)][None].astype(np.int64)
+    goal = world.cell_index(policy.env.goal)
+    trap = world.cell_index(policy.env.trap) if policy.env.trap is not None else -1
+    scores = np.where(evaluable, np.asarray(policy.scores[metric], dtype=float), np.nan)[None]
+    return Calibration(world, np.arange(S), np.array([goal]), np.array([trap]), scores,
+                       np.asarray(policy.actions)[None], np.asarray(policy.optimal)[None],
+                       (np.asarray(policy.accurate, dtype=bool) & evaluable)[None], starts, max_steps)
+
+
+def policy_fit(policy: Any, metric: str, cfg: Any) -> Fit:
+    """The rule cfg.rule (a HandoverConfig or the study's equivalent) fitted to one policy."""
+    rule = RULES[cfg.rule]
+    cal = policy_calibration(policy, metric) if rule.calibrated else None
+    return rule.fit(cal, cfg)
+
+
+def policy_mask(policy: Any, metric: str, cfg: Any) -> tuple[np.ndarray, Fit]:
+    """(S,) states where the policy asks for help under rule cfg.rule, and the fit."""
+    fit = policy_fit(policy, metric, cfg)
+    scores = np.where(policy.evaluable, np.asarray(policy.scores[metric], dtype=float), np.nan)
+    return fit.trigger.flag(scores[None], np.asarray(policy.evaluable, dtype=bool)[None])[0], fit

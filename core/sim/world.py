@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.sim.layout import DCOL, DROW, Layout, reachable
+from core.sim.layout import DCOL, DROW, Layout
 
 ACTIONS = ("L", "R", "F")
 """Action letters; the index is the action number."""
@@ -191,6 +191,7 @@ def draw_envs(layout: Layout, n: int, rng: np.random.Generator, max_tries: int =
     the goal can be reached from the start without entering the trap.
     """
     free = [c for c in layout.free_cells if c != layout.start]
+    reach = _reachability(layout)
     envs: list[EnvSpec] = []
     tries = 0
     while len(envs) < n:
@@ -205,6 +206,29 @@ def draw_envs(layout: Layout, n: int, rng: np.random.Generator, max_tries: int =
         if trap is None:
             pool = [c for c in free if c != goal]
             trap = pool[int(rng.integers(len(pool)))]
-        if reachable(layout, layout.start, goal, trap):
+        if reach(goal, trap):
             envs.append(EnvSpec(goal=goal, trap=trap))
     return envs
+
+
+def _reachability(layout: Layout):
+    """reach(goal, trap): `layout.reachable` from the start, as a compiled breadth-first search over cells."""
+    from core.sim.kernels import cell_reachable, compiled
+
+    rows, cols = layout.rows, layout.cols
+    n_cells = rows * cols
+    neighbours = np.full((n_cells, len(DROW)), -1, dtype=np.int64)
+    for r, c in layout.free_cells:
+        for j, (dr, dc) in enumerate(zip(DROW, DCOL)):
+            if layout.is_free(r + dr, c + dc):
+                neighbours[r * cols + c, j] = (r + dr) * cols + c + dc
+    kernel = compiled(cell_reachable)
+    seen = np.zeros(n_cells, dtype=bool)
+    queue = np.zeros(n_cells, dtype=np.int64)
+    start = layout.start[0] * cols + layout.start[1]
+
+    def reach(goal: tuple[int, int], trap: tuple[int, int] | None) -> bool:
+        blocked = -1 if trap is None else trap[0] * cols + trap[1]
+        return bool(kernel(neighbours, start, goal[0] * cols + goal[1], blocked, seen, queue))
+
+    return reach

@@ -57,6 +57,20 @@ class StudyConfig:
     """Share of evaluable states, least confident first, where the robot asks for help."""
     handover_threshold: float | None = None
     """Explicit oriented-score threshold instead of the fraction (null = use the fraction)."""
+    handover_rule: str = "fraction"
+    """Threshold rule (docs/method.md, "Threshold rules"): `fraction`, `rate`, `cost` or `risk`, calibrated on the study's policy."""
+    handover_rate: float = 5.0
+    """Rule `rate`: target handovers (alarms) per 100 robot actions."""
+    handover_alarms_per_minute: float | None = None
+    """Rule `rate` in alarms per minute instead: 100 * this / (60 * action_rate_hz) per 100 actions (null = use handover_rate)."""
+    handover_risk: float = 0.02
+    """Rule `risk`: largest share of autonomous actions that may be inaccurate."""
+    handover_risk_confidence: float = 0.95
+    """Rule `risk`: confidence of the Clopper-Pearson bound."""
+    handover_cost_handover: float = 1.0
+    """Rule `cost`: cost of one alarm (one human action)."""
+    handover_cost_error: float = 10.0
+    """Rule `cost`: cost of one inaccurate action the robot takes by itself."""
     card_pairs: int = 8
     """Pairs on the memory board (8 = a 4 x 4 board)."""
     card_flip_back_s: float = 1.0
@@ -93,6 +107,26 @@ class StudyConfig:
             fail("handover_fraction", f"must be in (0, 1), got {shown(self.handover_fraction)}")
         if self.handover_threshold is not None and not math.isfinite(self.handover_threshold):
             fail("handover_threshold", "must be a finite number or null")
+        from core.sim.rules import RULES
+
+        if self.handover_rule not in RULES:
+            fail("handover_rule", f"must be one of {', '.join(RULES)}, got {shown(self.handover_rule)}")
+        if self.handover_rule != "fraction" and self.handover_threshold is not None:
+            fail("handover_rule", f"{self.handover_rule!r} sets the threshold itself: leave handover_threshold null")
+        if self.handover_alarms_per_minute is not None:
+            apm = self.handover_alarms_per_minute
+            if not (math.isfinite(apm) and 0 < apm < 60 * self.action_rate_hz):
+                fail("handover_alarms_per_minute", f"must be in (0, {60 * self.action_rate_hz:g}) "
+                     f"(60 x action_rate_hz) or null, got {shown(apm)}")
+        if not (math.isfinite(self.handover_rate) and 0 < self.handover_rate < 100):
+            fail("handover_rate", f"must be in (0, 100) handovers per 100 actions, got {shown(self.handover_rate)}")
+        for key in ("handover_risk", "handover_risk_confidence"):
+            if not 0.0 < getattr(self, key) < 1.0:
+                fail(key, f"must be in (0, 1), got {shown(getattr(self, key))}")
+        for key in ("handover_cost_handover", "handover_cost_error"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                fail(key, f"must be a finite number >= 0, got {shown(v)}")
         from core.study.cards import MAX_PAIRS
 
         if not 2 <= self.card_pairs <= MAX_PAIRS:
@@ -125,10 +159,32 @@ class StudyConfig:
     def controller_params(self, condition: str) -> dict[str, Any]:
         """Parameters for `make_controller(condition, policy=..., **params)`."""
         if condition == "robot":
+            if self.handover_rule != "fraction":
+                return {"metric": self.metric, "rule": self.handover_config()}
             if self.handover_threshold is not None:
                 return {"metric": self.metric, "threshold": self.handover_threshold}
             return {"metric": self.metric, "fraction": self.handover_fraction}
         return {}
+
+    @property
+    def rate_per_100(self) -> float:
+        """The rate rule's target in alarms per 100 robot actions (from alarms per minute when given).
+
+        A minute holds 60 * action_rate_hz robot ticks; the human's answer
+        time is not counted, so at a given per-100 rate the alarms per minute
+        of a real session are at most this many.
+        """
+        if self.handover_alarms_per_minute is not None:
+            return 100.0 * self.handover_alarms_per_minute / (60.0 * self.action_rate_hz)
+        return self.handover_rate
+
+    def handover_config(self):
+        """The threshold rule's settings in the simulation's form (`core.sim.config.HandoverConfig`)."""
+        from core.sim.config import HandoverConfig
+
+        return HandoverConfig(fraction=self.handover_fraction, rule=self.handover_rule, rate=self.rate_per_100,
+                              risk=self.handover_risk, risk_confidence=self.handover_risk_confidence,
+                              cost_handover=self.handover_cost_handover, cost_error=self.handover_cost_error)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (the session log's `config`)."""

@@ -51,6 +51,7 @@ def run(args) -> int:
 
         results = run_evaluation(layout, settings, progress)
     print_results(results)
+    print_rules(results)
     if args.sweep:
         print_sweep(results)
     if args.out is not None:
@@ -142,3 +143,49 @@ def print_sweep(results: dict) -> None:
             cells.append(f"{_pct(row['tnr'])} / {_pct(row['tpr'])}")
         table.add_row(f"{100 * f:.0f}%", *cells)
     Console().print(table)
+
+
+RULE_ORDER = ("fraction", "rate", "risk", "cost")
+
+
+def _num(x, fmt: str = "{:.2f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def print_rules(results: dict) -> None:
+    """The threshold rules side by side, judged on the held-out environments (docs/method.md, "Threshold rules")."""
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    info = results.get("rules")
+    if not info:
+        return
+    cfg = results["config"]["handover"]
+    table = Table(title=f"Threshold rules, % (held-out environments: {info['held_out_envs']}, calibration: "
+                  f"{info['calibration_envs']}; in force: {info['in_force']})", box=box.SIMPLE_HEAD, pad_edge=False,
+                  collapse_padding=True)
+    for col in ("metric", "rule", "TNR", "TPR", "F1", "hand", "inacc", "cost", "target", "held out"):
+        table.add_column(col, justify="left" if col in ("metric", "rule") else "right", no_wrap=True)
+    missed = False
+    for name in results["ranking_tnr"]:
+        rules = results["metrics"][name].get("rules", {})
+        for i, rule in enumerate(r for r in RULE_ORDER if r in rules):
+            e = rules[rule]
+            target = got = ""
+            if rule == "rate" and e["target"] is not None:
+                target, got = f"{e['target']:.1f}", _num(e["achieved"], "{:.1f}")
+            elif rule == "risk" and e["target"] is not None:
+                target, got = f"<={100 * e['target']:.1f}", _num(e["achieved"] and 100 * e["achieved"])
+                if e["achieved"] is not None and e["achieved"] > e["target"]:
+                    got, missed = f"[bold]{got}*[/]", True
+            inacc = e["autonomous_inaccurate"]
+            table.add_row(SHORT.get(name, name) if i == 0 else "", rule, _pct(e["tnr"]), _pct(e["tpr"]), _pct(e["f1"]),
+                          _num(e["handovers_per_100"], "{:.1f}"), _num(inacc and 100 * inacc), _num(e["cost"], "{:.1f}"),
+                          target, got)
+    console = Console()
+    console.print(table)
+    console.print(f"hand: handovers per 100 actions; inacc: share of autonomous actions that are inaccurate; cost: "
+                  f"{cfg['cost_handover']:g} x hand + {cfg['cost_error']:g} x inaccurate autonomous actions, per 100 "
+                  f"actions (supervised rollouts); risk: Clopper-Pearson bound at {100 * cfg['risk_confidence']:g}%"
+                  + ("; * target missed" if missed else ""))

@@ -20,6 +20,8 @@ examples:
   handover layouts                       list the shipped layouts
   handover layouts check my-maze.yaml    validate files (exit 2 if any is bad)
   handover layouts show large-10x20      print a map with the start heading
+  handover layouts generate 64x64 --seed 3 --out big.yaml
+                                         a random maze (seeded; passes check)
 """
 
 
@@ -48,6 +50,18 @@ def register(sub) -> None:
     )
     show.add_argument("layout", metavar="NAME_OR_FILE", help="layout file, or the name of a shipped layout")
     show.add_argument("--ascii", action="store_true", help="plain ASCII output (start shown as 'S')")
+    gen = actions.add_parser(
+        "generate",
+        help="write a random maze of a given size (seeded; goal and trap drawn per environment)",
+        description="Scatter obstacles at random over a ROWSxCOLS grid (the share --density of its cells), wall up "
+        "every cell the start (bottom left) cannot reach, and print the layout YAML or write it to --out. The same "
+        "size, density and seed always give the same maze, and it passes 'handover layouts check'.",
+    )
+    gen.add_argument("size", metavar="ROWSxCOLS", help="grid size, e.g. 64x64 (2..256 each)")
+    gen.add_argument("--density", type=float, default=0.2, help="share of cells drawn as obstacles (default 0.2, at most 0.6)")
+    gen.add_argument("--seed", type=int, default=0, help="seed of the draw (default 0)")
+    gen.add_argument("--name", default=None, help="the layout's name (default random-RxC-dD-sS)")
+    gen.add_argument("--out", metavar="FILE", default=None, help="write the layout here instead of printing it")
 
 
 def run(args) -> int:
@@ -56,7 +70,36 @@ def run(args) -> int:
         return _check(args.files)
     if action == "show":
         return _show(args.layout, args.ascii)
+    if action == "generate":
+        return _generate(args)
     return _list()
+
+
+def _generate(args) -> int:
+    import math
+
+    from core.errors import InputError
+    from core.files import check_writable, write_output
+    from core.sim.generate import generate_yaml, parse_size
+    from core.sim.layout import parse_layout
+
+    rows, cols = parse_size(args.size)
+    if not math.isfinite(args.density):
+        raise InputError("--density", f"must be a number in [0, 0.6], got {args.density}")
+    out = check_writable(args.out, "layout file", "--out") if args.out is not None else None
+    text = generate_yaml(rows, cols, args.density, args.seed, name=args.name)
+    try:
+        layout = parse_layout(text, args.out or "<generated>")  # the one layout reader: what is written passes check
+    except InputError as exc:
+        if args.name is not None and exc.message.startswith("name "):
+            raise InputError("--name", exc.message) from None
+        raise
+    if out is None:
+        print(text, end="")
+        return 0
+    write_output(out, text.encode(), "layout file")
+    print(f"{args.out}: {_summary(layout)}")
+    return 0
 
 
 def _load(name_or_path: str):

@@ -20,7 +20,7 @@ ROBOT, HUMAN = "robot", "human"
 # Parameters the app passes to whichever controller the user picked; a
 # controller that does not use one of them simply does not receive it, so
 # `make_controller(name, policy=..., metric=..., fraction=...)` works for all.
-CONTEXT_PARAMS = ("policy", "metric", "fraction", "threshold", "unconfident")
+CONTEXT_PARAMS = ("policy", "metric", "fraction", "threshold", "unconfident", "rule")
 
 
 class HandoverController(ABC):
@@ -87,7 +87,7 @@ def make_controller(name: str, **params: Any) -> HandoverController:
     """Build a registered controller by name.
 
     The shared context parameters (``policy``, ``metric``, ``fraction``,
-    ``threshold``, ``unconfident``) are passed only to controllers whose
+    ``threshold``, ``unconfident``, ``rule``) are passed only to controllers whose
     constructor takes them; any other unknown parameter is an error.
     """
     if name not in CONTROLLERS:

@@ -15,8 +15,20 @@ from core.errors import InputError
 from core.sim.trigger import DEFAULT_FRACTION, unconfident_states
 from .base import HUMAN, ROBOT, HandoverController, register
 
-def unconfident_mask(policy: Any, metric: str, fraction: float | None = None, threshold: float | None = None) -> np.ndarray:
-    """States where the robot asks for help, from a trained policy (`core.sim.trigger`)."""
+def unconfident_mask(policy: Any, metric: str, fraction: float | None = None, threshold: float | None = None,
+                     rule: Any = None) -> np.ndarray:
+    """States where the robot asks for help, from a trained policy.
+
+    rule: a threshold rule's settings (a `core.sim.config.HandoverConfig`);
+    any rule but `fraction` is calibrated on the policy's own supervised
+    rollouts (`core.sim.rules.policy_mask`; docs/method.md, "Threshold rules").
+    """
+    if rule is not None and rule.rule != "fraction":
+        from core.sim.rules import policy_mask
+
+        if metric not in policy.scores:
+            raise InputError("--metric", f"unknown metric {metric!r} (known: {', '.join(sorted(policy.scores))})")
+        return np.asarray(policy_mask(policy, metric, rule)[0], dtype=bool)
     return np.asarray(unconfident_states(policy.scores, policy.evaluable, metric, fraction, threshold), dtype=bool)
 
 
@@ -34,8 +46,13 @@ class RobotInitiated(HandoverController):
         fraction: float | None = None,
         threshold: float | None = None,
         policy: Any = None,
+        rule: Any = None,
     ) -> None:
         self._alarm = False
+        self.fit = None
+        """The calibrated rule's fit (threshold, calibration figures), None otherwise."""
+        self.rule = rule
+        """Threshold rule settings (HandoverConfig) or None for the fraction / explicit threshold."""
         self.retune(unconfident, metric=metric, fraction=fraction, threshold=threshold, policy=policy)
 
     def retune(
@@ -57,7 +74,16 @@ class RobotInitiated(HandoverController):
         if unconfident is None:
             if policy is None:
                 raise InputError("--controller", "controller 'robot' needs a policy or an unconfident-state mask")
-            unconfident = unconfident_mask(policy, metric, fraction, threshold)
+            calibrated = self.rule is not None and self.rule.rule != "fraction" and fraction is None
+            self.fit = None
+            if calibrated:
+                from core.sim.rules import policy_mask
+
+                if metric not in policy.scores:
+                    raise InputError("--metric", f"unknown metric {metric!r} (known: {', '.join(sorted(policy.scores))})")
+                unconfident, self.fit = policy_mask(policy, metric, self.rule)
+            else:
+                unconfident = unconfident_mask(policy, metric, fraction, threshold)
         if fraction is None and threshold is None:
             fraction = DEFAULT_FRACTION
         mask = np.asarray(unconfident, dtype=bool)
@@ -93,7 +119,13 @@ class RobotInitiated(HandoverController):
 
     def describe(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "metric": self.metric}
-        if self.threshold is not None:
+        if getattr(self, "fit", None) is not None:
+            from core.sim.rules import RULES
+
+            out["rule"] = self.rule.rule
+            out["target"] = RULES[self.rule.rule].target(self.rule)
+            out.update(self.fit.info)
+        elif self.threshold is not None:
             out["threshold"] = self.threshold
         else:
             out["fraction"] = self.fraction
