@@ -25,7 +25,8 @@ from core.errors import InputError
 from core.files import write_output
 from core.sim.layout import HEADINGS, Layout, layout_from_dict
 from core.sim.metrics import METRICS, compute_scores, greedy_actions
-from core.sim.oracle import evaluable_masks, rollout_accuracy, shortest_paths
+from core.sim.budget import resolve_budget
+from core.sim.oracle import evaluable_masks, rollout_accuracy, supervisor_actions
 from core.sim.train import train_batch
 from core.sim.trigger import unconfident_states
 from core.sim.world import EnvSpec, World, draw_envs
@@ -108,7 +109,7 @@ def env_for_seed(layout: Layout, seed: int) -> tuple[EnvSpec, np.random.Generato
 def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
                  progress: Callable[[int, int], None] | None = None) -> Policy:
     """Train one environment of the layout and compute its confidence maps."""
-    settings = settings or Settings()
+    settings, _ = resolve_budget(settings or Settings(), layout)
     env, rng = env_for_seed(layout, seed)
     train_rng, metric_rng = rng.spawn(2)
     world = World(layout)
@@ -116,8 +117,9 @@ def train_policy(layout: Layout, seed: int, settings: Settings | None = None,
     scores = compute_scores(tables, settings, metric_rng)
     actions = greedy_actions(tables.q)
     evaluable = evaluable_masks(world, [env])
-    accurate = rollout_accuracy(world, [env], actions, settings.evaluate.horizon)
-    distance, optimal = shortest_paths(world, [env])
+    slip = settings.world.slip
+    accurate = rollout_accuracy(world, [env], actions, settings.evaluate.horizon, slip)
+    distance, optimal = supervisor_actions(world, [env], settings.train.gamma, slip)
     arrays = {
         "q": tables.q[0], "actions": actions[0], "evaluable": evaluable[0], "accurate": accurate[0] & evaluable[0],
         "optimal": optimal[0], "distance": distance[0],
@@ -215,7 +217,7 @@ def cache_key(layout: Layout, seed: int, settings: Settings) -> str:
 def cached_policy(layout: Layout, seed: int, settings: Settings | None = None,
                   progress: Callable[[int, int], None] | None = None, cache: Path | None = None) -> Policy:
     """Train once per (layout, seed, settings), then load from the cache."""
-    settings = settings or Settings()
+    settings, _ = resolve_budget(settings or Settings(), layout)
     folder = Path(cache) if cache is not None else cache_dir()
     # The name is only a readable prefix (the key is the hash): keep it to
     # safe characters, so a name like "a/b" or "../x" stays inside the folder.

@@ -65,6 +65,9 @@ def run(args) -> int:
 
         policy = load_policy(args.policy, layout)
         layout = policy.layout
+    from core.sim.budget import resolve_budget
+
+    settings, _ = resolve_budget(settings, layout)  # `auto` budgets become numbers before the app shows them
 
     if args.no_color:
         os.environ["NO_COLOR"] = "1"  # Textual's own monochrome filter reads it at App creation

@@ -39,7 +39,7 @@ def run(args) -> int:
     flagged = policy.unconfident("hucb", settings.handover.fraction)
     print(f"{out}: layout {layout.name} ({layout.rows}x{layout.cols}, start {layout.start} "
           f"{HEADINGS[layout.start_heading]}), goal {policy.env.goal}, trap {policy.env.trap}, seed {args.seed}, "
-          f"{settings.train.episodes} episodes")
+          f"{policy.settings.train.episodes} episodes")
     print(f"accuracy {100 * policy.accuracy:.1f}% of {int(policy.evaluable.sum())} evaluable states; "
           f"HUCB flags {int(flagged.sum())} states at fraction {settings.handover.fraction}; sha256 {policy.sha256[:16]}")
     return 0

@@ -1,0 +1,61 @@
+"""The budget rule (`auto` episodes and horizon) and the settings that take a number or a word."""
+
+from typing import Literal
+
+import pytest
+
+from core.errors import InputError
+from core.sim.budget import budget_for, resolve_budget, route_diameter
+from core.sim.generate import generate_layout
+from core.sim.layout import load_named_layout, parse_layout
+from core.settings import coerce
+
+from engine_helpers import default_layout, settings
+
+
+def test_the_papers_maze_gets_the_papers_budget():
+    layout = default_layout()
+    assert route_diameter(layout) == 11 and len(layout.free_cells) == 54
+    episodes, horizon, d, n = budget_for(layout)
+    assert (episodes, horizon) == (9000, 30)
+    resolved, budget = resolve_budget(settings("train.episodes=auto", "evaluate.horizon=auto"), layout)
+    assert (resolved.train.episodes, resolved.evaluate.horizon) == (9000, 30)
+    assert budget.auto == ("train.episodes", "evaluate.horizon")
+
+
+def test_larger_mazes_get_more_and_a_fixed_setting_is_kept():
+    small, big = default_layout(), generate_layout(32, 32, 0.2, 0)
+    e1, h1, _, _ = budget_for(small)
+    e2, h2, d2, _ = budget_for(big)
+    assert e2 > e1 and h2 > h1 and d2 > 11
+    resolved, budget = resolve_budget(settings("evaluate.horizon=auto"), big)
+    assert resolved.train.episodes == 9000 and resolved.evaluate.horizon == h2
+    assert budget.auto == ("evaluate.horizon",)
+    same, none = resolve_budget(settings(), big)
+    assert none is None and same == settings()
+
+
+def test_diameter_of_a_corridor_is_its_length():
+    corridor = parse_layout("name: c\nstart_heading: E\nmap: |\n  S.........\n  ##########\n")
+    assert route_diameter(corridor) == 9
+
+
+def test_auto_is_a_word_the_settings_take():
+    assert settings("train.episodes=auto").train.episodes == "auto"
+    assert coerce("auto", int | Literal["auto"], "x") == "auto"
+    assert coerce("1e3", int | Literal["auto"], "x") == 1000
+    for bad, message in (("train.episodes=automatic", "expected a whole number or 'auto'"),
+                         ("evaluate.horizon=1.5", "expected a whole number or 'auto'"),
+                         ("train.episodes=0", "must be in")):
+        with pytest.raises(InputError, match=message):
+            settings(bad)
+
+
+def test_auto_budget_runs_and_is_recorded():
+    from core.sim.evaluate import run_evaluation
+
+    layout = load_named_layout("fixed-goal-trap")
+    r = run_evaluation(layout, settings("evaluate.envs=2", "train.episodes=auto", "evaluate.horizon=auto",
+                                        "evaluate.autonomy_starts=5"))
+    assert r["config"]["train"]["episodes"] == 9000 and r["config"]["episodes"] == 9000
+    assert r["config"]["budget"]["auto"] == ["train.episodes", "evaluate.horizon"]
