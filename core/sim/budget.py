@@ -1,20 +1,25 @@
-"""The budget rule: `train.episodes: auto` and `evaluate.horizon: auto` scale with the maze (docs/method.md, "Larger worlds").
+"""The budget rule: `train.episodes`, `train.max_steps` and `evaluate.horizon` may be `auto` (docs/method.md, "Larger worlds").
 
-The paper's budget (9,000 episodes, a 30-action horizon) was made for its
-5 x 12 maze. On a larger maze the routes are longer, so the same horizon
-calls a correct action "inaccurate" because the goal is simply far, and the
-same episodes leave most states untrained. The rule scales both from the
-paper's maze by two measured properties of the layout:
+The paper's budget (9,000 episodes of at most 100 actions, a 30-action
+accuracy horizon) was made for its 5 x 12 maze. On a larger maze routes are
+longer, so the same horizon calls an action "inaccurate" because the goal
+is simply far, episodes end before they get anywhere, and the same episodes
+leave most states untrained. The rule scales all three from the paper's
+maze by two measured properties of the layout:
 
 * d, the length (in forward moves, 8 neighbours) of the longest shortest
   route between free cells, estimated by a double sweep of breadth-first
   search (exact on trees, a lower bound otherwise; deterministic);
 * n, the number of free cells.
 
-    horizon  = ceil(HORIZON_PAPER * d / D_PAPER)
-    episodes = ceil(EPISODES_PAPER * (n / N_PAPER) * (d / D_PAPER) ** EPISODE_EXPONENT)
+    horizon   = ceil(30 * d / D_PAPER)
+    max_steps = ceil(100 * d / D_PAPER)
+    episodes  = ceil(9000 * (n / N_PAPER) * (d / D_PAPER) ** EPISODE_EXPONENT)
 
-On the paper's maze both give the paper's numbers exactly.
+Everything counted in actions grows with the route length; the episodes grow
+with the states to learn and, more slowly, with the route length. On the
+paper's maze the rule gives the paper's numbers exactly. EPISODE_EXPONENT
+was measured, not derived: see docs/method.md for the measurements.
 """
 
 from __future__ import annotations
@@ -23,17 +28,18 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 
-from core.sim.config import AUTO, MAX_EPISODES, Settings
+from core.sim.config import AUTO, MAX_EPISODES, MAX_STEPS, Settings
 from core.sim.layout import DCOL, DROW, Layout
 
 HORIZON_PAPER = 30
+MAX_STEPS_PAPER = 100
 EPISODES_PAPER = 9000
 D_PAPER = 11
 """d of the paper's 5 x 12 maze (layouts/default.yaml)."""
 N_PAPER = 54
 """Free cells of the paper's maze."""
-EPISODE_EXPONENT = 1.0
-"""How much more training a longer route needs, beyond one episode per extra free cell's worth."""
+EPISODE_EXPONENT = 0.5
+"""How much more training a longer route needs, beyond the episodes for more free cells."""
 
 
 @dataclass(frozen=True)
@@ -45,15 +51,17 @@ class Budget:
     free_cells: int
     """n: free cells of the layout."""
     episodes: int
-    """Episodes the rule gives."""
+    """Training episodes per environment in force."""
+    max_steps: int
+    """Cap on actions per training episode in force."""
     horizon: int
-    """Accuracy horizon the rule gives."""
+    """Accuracy horizon in force."""
     auto: tuple[str, ...]
     """Settings that were `auto` and were set by the rule."""
 
     def to_dict(self) -> dict:
         return {"diameter": self.diameter, "free_cells": self.free_cells, "episodes": self.episodes,
-                "horizon": self.horizon, "auto": list(self.auto)}
+                "max_steps": self.max_steps, "horizon": self.horizon, "auto": list(self.auto)}
 
 
 def _farthest(layout: Layout, src: tuple[int, int]) -> tuple[tuple[int, int], int]:
@@ -80,26 +88,38 @@ def route_diameter(layout: Layout) -> int:
     return max(d, 1)
 
 
-def budget_for(layout: Layout) -> tuple[int, int, int, int]:
-    """(episodes, horizon, d, n) the rule gives a layout."""
+def budget_for(layout: Layout) -> dict[str, int]:
+    """The rule's numbers for a layout: episodes, max_steps, horizon, and the d and n they come from."""
     d = route_diameter(layout)
     n = len(layout.free_cells)
-    horizon = math.ceil(HORIZON_PAPER * d / D_PAPER - 1e-9)
-    episodes = math.ceil(EPISODES_PAPER * (n / N_PAPER) * (d / D_PAPER) ** EPISODE_EXPONENT - 1e-9)
-    return min(max(episodes, 1), MAX_EPISODES), max(horizon, 1), d, n
+    scale = d / D_PAPER
+    return {
+        "episodes": min(max(math.ceil(EPISODES_PAPER * (n / N_PAPER) * scale ** EPISODE_EXPONENT - 1e-9), 1),
+                        MAX_EPISODES),
+        "max_steps": min(max(math.ceil(MAX_STEPS_PAPER * scale - 1e-9), 1), MAX_STEPS),
+        "horizon": max(math.ceil(HORIZON_PAPER * scale - 1e-9), 1),
+        "diameter": d,
+        "free_cells": n,
+    }
+
+
+AUTO_SETTINGS = ("train.episodes", "train.max_steps", "evaluate.horizon")
 
 
 def resolve_budget(settings: Settings, layout: Layout) -> tuple[Settings, Budget | None]:
     """Settings with `auto` replaced by the rule's numbers, and what the rule saw (None if nothing was auto)."""
-    auto = tuple(key for key, value in (("train.episodes", settings.train.episodes),
-                                        ("evaluate.horizon", settings.evaluate.horizon)) if value == AUTO)
+    values = {"train.episodes": settings.train.episodes, "train.max_steps": settings.train.max_steps,
+              "evaluate.horizon": settings.evaluate.horizon}
+    auto = tuple(key for key in AUTO_SETTINGS if values[key] == AUTO)
     if not auto:
         return settings, None
-    episodes, horizon, d, n = budget_for(layout)
+    b = budget_for(layout)
     train, ev = settings.train, settings.evaluate
     if train.episodes == AUTO:
-        train = replace(train, episodes=episodes)
+        train = replace(train, episodes=b["episodes"])
+    if train.max_steps == AUTO:
+        train = replace(train, max_steps=b["max_steps"])
     if ev.horizon == AUTO:
-        ev = replace(ev, horizon=horizon)
+        ev = replace(ev, horizon=b["horizon"])
     out = replace(settings, train=train, evaluate=ev)
-    return out, Budget(d, n, out.train.episodes, out.evaluate.horizon, auto)
+    return out, Budget(b["diameter"], b["free_cells"], out.train.episodes, out.train.max_steps, out.evaluate.horizon, auto)

@@ -28,7 +28,7 @@ MAX_AUTONOMY_STARTS = 10_000
 MAX_ROLLOUTS = 25_000_000  # envs x autonomy_starts: their start states are drawn up front
 MAX_SLIP = 0.5  # beyond this a forward move goes astray more often than not
 AUTO = "auto"
-"""The word that lets the budget rule (`core.sim.budget`) set train.episodes or evaluate.horizon."""
+"""The word that lets the budget rule (`core.sim.budget`) set train.episodes, train.max_steps or evaluate.horizon."""
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,8 @@ class TrainConfig:
     """Discount factor."""
     epsilon: float = 0.1
     """Exploration rate of the epsilon-greedy behaviour policy."""
-    max_steps: int = 100
-    """Cap on actions per training episode."""
+    max_steps: int | Literal["auto"] = 100
+    """Cap on actions per training episode; `auto`: scaled with the maze (docs/method.md, "Larger worlds")."""
     episodes: int | Literal["auto"] = 9000
     """Training episodes per environment (paper: 9,000); `auto`: scaled with the maze (docs/method.md, "Larger worlds")."""
 
@@ -155,7 +155,8 @@ class Settings:
             ("train.alpha", 0.0 < t.alpha <= 1.0, "must be in (0, 1]"),
             ("train.gamma", 0.0 <= t.gamma <= 1.0, "must be in [0, 1]"),
             ("train.epsilon", 0.0 <= t.epsilon <= 1.0, "must be in [0, 1]"),
-            ("train.max_steps", 1 <= t.max_steps <= MAX_STEPS, f"must be in [1, {MAX_STEPS:,}]"),
+            ("train.max_steps", t.max_steps == AUTO or 1 <= t.max_steps <= MAX_STEPS,
+             f"must be in [1, {MAX_STEPS:,}] or 'auto'"),
             ("train.episodes", t.episodes == AUTO or 1 <= t.episodes <= MAX_EPISODES,
              f"must be in [1, {MAX_EPISODES:,}] or 'auto'"),
             ("hucb.score", h.score in ("signed", "absolute"), "must be 'signed' or 'absolute'"),

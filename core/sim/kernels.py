@@ -411,17 +411,16 @@ def cell_reachable(neighbours, start, goal, blocked, seen, queue):
 # --- metrics --------------------------------------------------------------------------------
 
 
-def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, rng, out, means):
-    """HUCB upper bound of every state's greedy action, the draws taken from rng in state order.
+def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, rng, out, means, r0, r1):
+    """HUCB upper bound of the greedy action of states [r0, r1), the draws taken from rng in state order.
 
     hist (R, 3, N), hist_n (R, 3), q (R, 3) for R = E * S states in order; the
     greedy action is the first best. A state whose greedy action has fewer
     than `group` recorded values gets NaN and draws nothing; every other one
     draws samples * group uniforms, exactly the numpy form's order.
     """
-    R = q.shape[0]
     N = hist.shape[2]
-    for row in range(R):
+    for row in range(r0, r1):
         a = 0
         if q[row, 1] > q[row, a]:
             a = 1

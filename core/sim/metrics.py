@@ -131,12 +131,50 @@ def historical_ucb(tables: TrainedTables, settings: Settings, rng: np.random.Gen
     lo, weight = percentile_index(samples, h.percentile)
     ucb = np.empty(q.shape)
     N = tables.hist.shape[-1]
+    hist, hist_n, qs, out = np.ascontiguousarray(tables.hist).reshape(-1, 3, N), _rows(tables.hist_n), _rows(tables.q), ucb.reshape(-1)
     # The greedy action's history is read in place (no (E, S, N) copy); the
     # draws are the same stream, in the same order, as `hucb_bound` takes them.
-    compiled(hucb_greedy)(np.ascontiguousarray(tables.hist).reshape(-1, 3, N), _rows(tables.hist_n), _rows(tables.q),
-                          h.group, samples, lo, weight, rng, ucb.reshape(-1), np.empty(samples))
+    # Split over the cores: each part starts from the stream advanced past the
+    # draws of the parts before it, so the values are those of one pass.
+    n = np.minimum(np.take_along_axis(tables.hist_n, a, axis=-1)[..., 0].reshape(-1), N)
+    draws = np.cumsum(n >= h.group) * (samples * h.group)  # draws made up to and including each row
+    parts = _split_rows(len(out), rng)
+    kernel = compiled(hucb_greedy)
+
+    def run(part):
+        r0, r1, gen = part
+        kernel(hist, hist_n, qs, h.group, samples, lo, weight, gen, out, np.empty(samples), r0, r1)
+
+    starts = [(r0, r1, _advanced(rng, int(draws[r0 - 1]) if r0 else 0)) for r0, r1 in parts]
+    if len(starts) == 1:
+        run((starts[0][0], starts[0][1], rng))
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=len(starts)) as pool:
+            list(pool.map(run, starts))
+        rng.bit_generator.advance(int(draws[-1]) if len(draws) else 0)
     gap = ucb - q if h.score == "signed" else np.abs(q - ucb)
     return np.where(np.isnan(ucb), -np.inf, -gap)
+
+
+def _split_rows(n_rows: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """Row ranges for the cores, when the stream can jump ahead (PCG64 and kin) and the work is worth it."""
+    import os
+
+    workers = os.cpu_count() or 1
+    if workers < 2 or n_rows < 20_000 or not hasattr(rng.bit_generator, "advance"):
+        return [(0, n_rows)]
+    bounds = np.linspace(0, n_rows, workers + 1).astype(np.int64)
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _advanced(rng: np.random.Generator, n: int) -> np.random.Generator:
+    """A copy of rng's stream, n draws further on (rng itself is untouched)."""
+    bit = type(rng.bit_generator)()
+    bit.state = rng.bit_generator.state
+    bit.advance(n)
+    return np.random.Generator(bit)
 
 
 def compute_scores(tables: TrainedTables, settings: Settings, rng: np.random.Generator,

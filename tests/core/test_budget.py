@@ -16,18 +16,19 @@ from engine_helpers import default_layout, settings
 def test_the_papers_maze_gets_the_papers_budget():
     layout = default_layout()
     assert route_diameter(layout) == 11 and len(layout.free_cells) == 54
-    episodes, horizon, d, n = budget_for(layout)
-    assert (episodes, horizon) == (9000, 30)
-    resolved, budget = resolve_budget(settings("train.episodes=auto", "evaluate.horizon=auto"), layout)
-    assert (resolved.train.episodes, resolved.evaluate.horizon) == (9000, 30)
-    assert budget.auto == ("train.episodes", "evaluate.horizon")
+    b = budget_for(layout)
+    assert (b["episodes"], b["max_steps"], b["horizon"]) == (9000, 100, 30)
+    resolved, budget = resolve_budget(settings("train.episodes=auto", "train.max_steps=auto", "evaluate.horizon=auto"),
+                                      layout)
+    assert resolved == settings()
+    assert budget.auto == ("train.episodes", "train.max_steps", "evaluate.horizon")
 
 
 def test_larger_mazes_get_more_and_a_fixed_setting_is_kept():
     small, big = default_layout(), generate_layout(32, 32, 0.2, 0)
-    e1, h1, _, _ = budget_for(small)
-    e2, h2, d2, _ = budget_for(big)
-    assert e2 > e1 and h2 > h1 and d2 > 11
+    b1, b2 = budget_for(small), budget_for(big)
+    e1, h1, e2, h2, d2 = b1["episodes"], b1["horizon"], b2["episodes"], b2["horizon"], b2["diameter"]
+    assert e2 > e1 and h2 > h1 and d2 > 11 and b2["max_steps"] > 100
     resolved, budget = resolve_budget(settings("evaluate.horizon=auto"), big)
     assert resolved.train.episodes == 9000 and resolved.evaluate.horizon == h2
     assert budget.auto == ("evaluate.horizon",)
@@ -59,3 +60,4 @@ def test_auto_budget_runs_and_is_recorded():
                                         "evaluate.autonomy_starts=5"))
     assert r["config"]["train"]["episodes"] == 9000 and r["config"]["episodes"] == 9000
     assert r["config"]["budget"]["auto"] == ["train.episodes", "evaluate.horizon"]
+    assert r["config"]["budget"]["max_steps"] == 100

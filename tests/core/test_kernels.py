@@ -244,3 +244,24 @@ def test_interpreted_kernels_equal_compiled():
         compiled(fn)(*b)
         for i in outs:
             assert np.array_equal(a[i], b[i])
+
+
+def test_hucb_split_over_cores_draws_the_same_stream():
+    """Above 20,000 states HUCB runs on every core, each part jumping the stream ahead: same values, same end state."""
+    from core.sim.train import TrainedTables
+
+    rng = np.random.default_rng(11)
+    E, S, N = 2, 30_000, 20
+    t = TrainedTables.zeros(E, S, N)
+    t.q[:] = rng.normal(size=t.q.shape)
+    t.hist[:] = rng.normal(size=t.hist.shape)
+    t.hist_n[:] = rng.integers(0, 40, size=t.hist_n.shape)
+    a = t.q.argmax(axis=-1)[..., None]
+    q = np.take_along_axis(t.q, a, axis=-1)[..., 0]
+    hist = np.take_along_axis(t.hist, a[..., None], axis=-2)[..., 0, :]
+    n = np.take_along_axis(t.hist_n, a, axis=-1)[..., 0]
+    ref_rng, rng_used = np.random.default_rng(3), np.random.default_rng(3)
+    ucb = ref_hucb(hist, n, 3, 20, 90.0, ref_rng)
+    got = M.historical_ucb(t, settings(), rng_used)
+    assert np.array_equal(got, np.where(np.isnan(ucb), -np.inf, -(ucb - q)))
+    assert rng_used.random() == ref_rng.random()  # the caller's stream ends where one pass would leave it
