@@ -5,9 +5,9 @@
 
 For each size the maze comes from the generator (`handover layouts generate
 RxC --density 0.2 --seed 0`), and the protocol runs with the budget rule
-(`train.episodes: auto`, `evaluate.horizon: auto`; docs/method.md, "Larger
-worlds"), everything else at its default: once with world.slip = 0 and once
-with the given slip. Each row's command is in the Markdown table, so one
+(`train.episodes`, `train.max_steps` and `evaluate.horizon` all `auto`;
+docs/method.md, "Larger worlds"), everything else at its default: once with
+world.slip = 0 and once with the given slip. Each row's command is in the Markdown table, so one
 can be rerun alone. Prints the table as it goes; writes the figure and the
 table at the end.
 """
