@@ -17,7 +17,7 @@ from core.errors import InputError, shown
 from core.sim.layout import HEADINGS, Layout, layout_from_dict, load_named_layout
 from core.sim.registration import register_envs
 from core.sim.textmap import map_lines
-from core.sim.world import ACTIONS, EnvSpec, World, draw_envs, env_for_seed
+from core.sim.world import ACTIONS, F, REWARD_GOAL, REWARD_STEP, REWARD_TRAP, EnvSpec, World, draw_envs, env_for_seed
 
 START_MODES = ("fixed", "random")
 """Values of the `start` keyword."""
@@ -60,6 +60,13 @@ class HandoverGridEnv(gymnasium.Env):
       "trap": (row, col), "outcome": "start" | "move" | "goal" | "trap"}``.
     * **render_mode** ``"ansi"``: the map as ``handover layouts show``
       draws it (rows and columns numbered from 1), the robot as an arrow.
+    * **slip** (``slip=p``, the simulation's `world.slip`, default 0): a
+      forward move goes astray with probability p, half to the cell of the
+      heading to its left, half to the right (`core.sim.world`), the
+      uniform drawn from `self.np_random`. `transitions` stays the intended
+      move; `outcomes(s, a)` lists every next state with its probability.
+      With p = 0 nothing is drawn, and the environment is the deterministic
+      one exactly.
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
@@ -71,8 +78,15 @@ class HandoverGridEnv(gymnasium.Env):
         trap: Cell | None = None,
         start: str = "fixed",
         render_mode: str | None = None,
+        slip: float = 0.0,
     ):
+        from core.sim.config import MAX_SLIP
+
         base = _as_layout(layout)
+        if isinstance(slip, bool) or not isinstance(slip, (int, float, np.floating)) or not 0.0 <= slip <= MAX_SLIP:
+            raise InputError("slip", f"must be a probability in [0, {MAX_SLIP}], got {shown(slip)}")
+        self.slip = float(slip)
+        """Probability that a forward move goes astray (world.slip)."""
         if start not in START_MODES:
             raise InputError("start", f"must be {' or '.join(map(repr, START_MODES))}, got {shown(start)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -137,12 +151,25 @@ class HandoverGridEnv(gymnasium.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (L), 1 (R) or 2 (F), got {action!r}")
         a = int(action)
-        nxt = int(self.transitions[self.s, a])
-        reward = float(self.rewards[self.s, a])
-        terminated = bool(self.terminals[self.s, a])
+        if self.slip > 0.0 and a == F:
+            nxt = self.world.sample_next(self.s, a, self.slip, float(self.np_random.random()))
+            cell = int(self.world.cell_of[nxt])
+            env = self.engine_env
+            hit_goal = cell == self.world.cell_index(env.goal)
+            hit_trap = env.trap is not None and cell == self.world.cell_index(env.trap)
+            reward = REWARD_GOAL if hit_goal else REWARD_TRAP if hit_trap else REWARD_STEP
+            terminated = bool(hit_goal or hit_trap)
+        else:
+            nxt = int(self.transitions[self.s, a])
+            reward = float(self.rewards[self.s, a])
+            terminated = bool(self.terminals[self.s, a])
         self._outcome = self._outcome_of(nxt) if terminated else "move"
         self.s = nxt
         return nxt, reward, terminated, False, self._info()
+
+    def outcomes(self, state: int, action: int) -> list[tuple[int, float]]:
+        """[(next state, probability)] of one action under this environment's slip (terminals not applied)."""
+        return self.world.outcomes(int(state), int(action), self.slip)
 
     def render(self) -> str | None:
         if self.render_mode != "ansi":
