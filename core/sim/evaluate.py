@@ -23,7 +23,7 @@ from core.sim.metrics import METRICS, compute_scores, greedy_actions
 from core.sim.oracle import (evaluable_masks, reach_probability, rollout_accuracy, supervisor_actions,
                              terminal_cells)
 from core.sim.rules import RULES, Calibration, Counts, Fit, FractionTrigger, run_rollouts, thread_map
-from core.sim.train import train_batch, table_bytes
+from core.sim.train import TableBuffer, train_batch, table_bytes
 from core.sim.trigger import flag_unconfident  # noqa: F401  (part of this module's interface)
 from core.sim.world import EnvSpec, World, draw_envs
 
@@ -86,7 +86,8 @@ def auroc(scores: np.ndarray, accurate: np.ndarray, evaluable: np.ndarray) -> np
     no_k = np.zeros(0, dtype=np.int64)
     for e in range(scores.shape[0]):
         states = np.flatnonzero(evaluable[e])
-        out[e] = kernel(np.ascontiguousarray(scores[e], dtype=float), states, np.ascontiguousarray(accurate[e]),
+        vals = np.asarray(scores[e, states], dtype=float)
+        out[e] = kernel(vals, states, np.argsort(vals, kind="stable"), np.ascontiguousarray(accurate[e]),
                         no_k, 0, np.zeros(scores.shape[1], dtype=bool), np.zeros((0, 4), dtype=np.int64))
     return out
 
@@ -266,7 +267,10 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
     total_eps = ev.envs * settings.train.episodes
     size = chunk_size(world, settings)
     starts = draw_autonomy_starts(world, envs, ev.autonomy_starts, auto_rng)
-    for lo, hi in chunk_bounds(len(envs), n_cal, size):
+    bounds = chunk_bounds(len(envs), n_cal, size)
+    buffer = TableBuffer(max(hi - lo for lo, hi in bounds), world.n_states, settings.hucb.history) \
+        if len(bounds) > 1 else None  # one batch: nothing to reuse
+    for lo, hi in bounds:
         batch = envs[lo:hi]
 
         def train_progress(done, total, _lo=lo):
@@ -274,7 +278,7 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
                 progress("train", _lo * settings.train.episodes + done, total_eps)
 
         t0 = time.perf_counter()
-        tables = train_batch(world, batch, settings, train_rng, progress=train_progress)
+        tables = train_batch(world, batch, settings, train_rng, progress=train_progress, buffer=buffer)
         train_seconds += time.perf_counter() - t0
         steps += tables.steps
         if lo >= n_cal and fits is None:
@@ -348,8 +352,11 @@ def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Setting
         counts = np.zeros((E, len(fractions), 4), dtype=np.int64)
         auc = np.full(E, np.nan)
         for e in range(E):
-            auc[e] = kernel(np.ascontiguousarray(sc[e], dtype=float), np.flatnonzero(evaluable[e]), accurate[e],
-                            ks[e], ks[e, 0], flagged[e], counts[e])
+            states = np.flatnonzero(evaluable[e])
+            vals = sc[e, states]
+            # numpy's stable sort (ties by state index): faster than a compiled one here
+            auc[e] = kernel(vals, states, np.argsort(vals, kind="stable"), accurate[e], ks[e], ks[e, 0], flagged[e],
+                            counts[e])
         auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable,
                                  ev.autonomy_starts, ev.autonomy_max_steps, auto_rng,
                                  None if starts is None else starts.get(name), accurate & evaluable, slip, u_of)

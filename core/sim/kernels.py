@@ -289,20 +289,16 @@ def supervised_rollouts(next_state, slip_next, slip, cell_of, pos, goals, traps,
 # --- the trigger, its sweep and AUROC from one sort ---------------------------------------------
 
 
-def rank_stats(scores, states, accurate, ks, flag_k, flagged, counts):
+def rank_stats(vals, states, order, accurate, ks, flag_k, flagged, counts):
     """One environment's least-confident order, used for the trigger, the sweep and AUROC.
 
-    states: the evaluable states; they are ordered by score, ties by state
-    index (a stable sort), and the first k of that order are the flagged
-    ones. counts[j] = (tp, fn, tn, fp) with the first ks[j] flagged;
+    states: the evaluable states, vals their scores, and order the stable
+    argsort of vals (ties by state index); the first k of that order are the
+    flagged ones. counts[j] = (tp, fn, tn, fp) with the first ks[j] flagged;
     flagged[s] is set for the first flag_k. Returns the AUROC of score for
     'accurate' (ties count half; NaN without both classes).
     """
     n = states.shape[0]
-    vals = np.empty(n)
-    for i in range(n):
-        vals[i] = scores[states[i]]
-    order = np.argsort(vals, kind="mergesort")
     cum = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
         cum[i + 1] = cum[i] + (1 if accurate[states[order[i]]] else 0)
@@ -411,15 +407,22 @@ def cell_reachable(neighbours, start, goal, blocked, seen, queue):
 # --- metrics --------------------------------------------------------------------------------
 
 
-def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, rng, out, means, r0, r1):
-    """HUCB upper bound of the greedy action of states [r0, r1), the draws taken from rng in state order.
+def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, u, out, buf, r0, r1):
+    """HUCB upper bound of the greedy action of states [r0, r1), reading the draws u in state order.
 
     hist (R, 3, N), hist_n (R, 3), q (R, 3) for R = E * S states in order; the
     greedy action is the first best. A state whose greedy action has fewer
-    than `group` recorded values gets NaN and draws nothing; every other one
-    draws samples * group uniforms, exactly the numpy form's order.
+    than `group` recorded values gets NaN and takes no draws; every other one
+    takes the next samples * group of u, exactly the numpy form's order.
+    Only the two order statistics the percentile needs are kept (a partial
+    insertion into `buf`, of length samples), not a full sort. Returns the
+    draws used.
     """
     N = hist.shape[2]
+    k = 0
+    top = samples - lo  # sorted positions lo, lo + 1 are the smallest two of the `top` largest...
+    keep_top = top <= lo + 2  # ...or the largest two of the lo + 2 smallest, whichever is fewer
+    m = top if keep_top else lo + 2
     for row in range(r0, r1):
         a = 0
         if q[row, 1] > q[row, a]:
@@ -432,25 +435,52 @@ def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, rng, out, means, r0,
         if n < group:
             out[row] = np.nan
             continue
+        filled = 0
         for b in range(samples):
             total = 0.0
             for g in range(group):
-                pick = int(rng.random() * n)
+                pick = int(u[k] * n)
+                k += 1
                 if pick > n - 1:
                     pick = n - 1
                 if g == 0:
                     total = hist[row, a, pick]
                 else:
                     total += hist[row, a, pick]
-            means[b] = total / group
-        means.sort()
-        x = means[lo]
-        y = means[lo + 1] if lo + 1 < samples else x
-        diff = y - x
-        if gamma >= 0.5:
-            out[row] = y - diff * (1 - gamma)
+            x = total / group
+            # buf[0:filled] ascending: the m largest (keep_top) or the m smallest so far
+            if filled < m:
+                j = filled
+                while j > 0 and buf[j - 1] > x:
+                    buf[j] = buf[j - 1]
+                    j -= 1
+                buf[j] = x
+                filled += 1
+            elif keep_top:
+                if x > buf[0]:
+                    j = 0
+                    while j + 1 < m and buf[j + 1] < x:
+                        buf[j] = buf[j + 1]
+                        j += 1
+                    buf[j] = x
+            elif x < buf[m - 1]:
+                j = m - 1
+                while j > 0 and buf[j - 1] > x:
+                    buf[j] = buf[j - 1]
+                    j -= 1
+                buf[j] = x
+        if keep_top:
+            xa = buf[0]
+            xb = buf[1] if m > 1 else xa
         else:
-            out[row] = x + diff * gamma
+            xa = buf[lo]
+            xb = buf[lo + 1] if lo + 1 < samples else xa
+        diff = xb - xa
+        if gamma >= 0.5:
+            out[row] = xb - diff * (1 - gamma)
+        else:
+            out[row] = xa + diff * gamma
+    return k
 
 
 def gap_rows(values, out):

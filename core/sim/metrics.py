@@ -136,26 +136,41 @@ def historical_ucb(tables: TrainedTables, settings: Settings, rng: np.random.Gen
     # draws are the same stream, in the same order, as `hucb_bound` takes them.
     # Split over the cores: each part starts from the stream advanced past the
     # draws of the parts before it, so the values are those of one pass.
+    # (Generator.random fills blocks with the same doubles, in the same order,
+    # as one draw at a time.)
     n = np.minimum(np.take_along_axis(tables.hist_n, a, axis=-1)[..., 0].reshape(-1), N)
-    draws = np.cumsum(n >= h.group) * (samples * h.group)  # draws made up to and including each row
-    parts = _split_rows(len(out), rng)
+    per_row = samples * h.group
+    draws = np.cumsum(n >= h.group) * per_row  # draws made up to and including each row
     kernel = compiled(hucb_greedy)
+    block = max(1, HUCB_BLOCK_DRAWS // max(1, per_row))  # rows per block of draws
 
     def run(part):
         r0, r1, gen = part
-        kernel(hist, hist_n, qs, h.group, samples, lo, weight, gen, out, np.empty(samples), r0, r1)
+        buf = np.empty(max(per_row, min(HUCB_BLOCK_DRAWS, int(draws[r1 - 1] - (draws[r0 - 1] if r0 else 0)))))
+        sel = np.empty(samples)
+        for b0 in range(r0, r1, block):
+            b1 = min(b0 + block, r1)
+            need = int(draws[b1 - 1] - (draws[b0 - 1] if b0 else 0))
+            u = buf[:need]
+            gen.random(out=u)  # numpy fills the block faster than one draw at a time
+            kernel(hist, hist_n, qs, h.group, samples, lo, weight, u, out, sel, b0, b1)
 
-    starts = [(r0, r1, _advanced(rng, int(draws[r0 - 1]) if r0 else 0)) for r0, r1 in parts]
-    if len(starts) == 1:
-        run((starts[0][0], starts[0][1], rng))
+    parts = _split_rows(len(out), rng)
+    if len(parts) == 1:
+        run((0, len(out), rng))
     else:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(max_workers=len(starts)) as pool:
-            list(pool.map(run, starts))
-        rng.bit_generator.advance(int(draws[-1]) if len(draws) else 0)
+        jobs = [(r0, r1, _advanced(rng, int(draws[r0 - 1]) if r0 else 0)) for r0, r1 in parts]
+        with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+            list(pool.map(run, jobs))
+        rng.bit_generator.advance(int(draws[-1]))
     gap = ucb - q if h.score == "signed" else np.abs(q - ucb)
     return np.where(np.isnan(ucb), -np.inf, -gap)
+
+
+HUCB_BLOCK_DRAWS = 1 << 20
+"""Uniforms drawn per block (8 MiB per core), reused from block to block."""
 
 
 def _split_rows(n_rows: int, rng: np.random.Generator) -> list[tuple[int, int]]:

@@ -83,6 +83,34 @@ class TrainedTables:
         )
 
 
+class TableBuffer:
+    """Training tables for up to `capacity` environments, reused batch after batch.
+
+    Fresh memory is not free: the first touch of every page is a page fault,
+    and for the tables of a large maze (hundreds of MiB per batch) those
+    faults can cost more than the training itself. A buffer is zeroed in
+    place for each batch instead, which gives the same tables.
+    """
+
+    def __init__(self, capacity: int, n_states: int, n_hist: int):
+        self.tables = TrainedTables.zeros(capacity, n_states, n_hist)
+        self.last_ep = np.full((capacity, n_states), -1, dtype=np.int64)
+
+    def fits(self, n_envs: int, n_states: int, n_hist: int) -> bool:
+        t = self.tables
+        return n_envs <= t.n_envs and t.q.shape[1] == n_states and t.hist.shape[-1] == n_hist
+
+    def take(self, n_envs: int) -> tuple[TrainedTables, np.ndarray]:
+        """Zeroed tables (and last-episode marks of -1) for n_envs environments: views into the buffer."""
+        t = self.tables
+        views = TrainedTables(*(a[:n_envs] for a in (t.q, t.visits, t.w_n, t.w_mean, t.w_m2, t.hist, t.hist_n)), 0)
+        for a in (views.q, views.visits, views.w_n, views.w_mean, views.w_m2, views.hist, views.hist_n):
+            a[...] = 0
+        last_ep = self.last_ep[:n_envs]
+        last_ep[...] = -1
+        return views, last_ep
+
+
 def table_bytes(world: World, settings: Settings, n_envs: int) -> int:
     """Memory the training tables of n_envs environments need."""
     per_pair = 8 * (settings.hucb.history + 5)
@@ -230,11 +258,14 @@ def train_batch(
     progress: Progress | None = None,
     workers: int | None = None,
     kernel: Callable | None = None,
+    buffer: TableBuffer | None = None,
 ) -> TrainedTables:
     """Train every environment for settings.train.episodes episodes.
 
     kernel defaults to the compiled one; pass ``_train_env`` for the
-    interpreted reference (same draws, same tables, much slower).
+    interpreted reference (same draws, same tables, much slower). buffer:
+    memory to train in (the result is a view into it, valid until the
+    buffer's next use).
     """
     cfg = settings.train
     if not isinstance(cfg.episodes, int):
@@ -244,8 +275,11 @@ def train_batch(
     E, S = len(envs), world.n_states
     check_table_memory(world, settings, 1)
     check_table_memory(world, settings, E)
-    tables = TrainedTables.zeros(E, S, settings.hucb.history)
-    last_ep = np.full((E, S), -1, dtype=np.int64)
+    if buffer is not None and buffer.fits(E, S, settings.hucb.history):
+        tables, last_ep = buffer.take(E)
+    else:
+        tables = TrainedTables.zeros(E, S, settings.hucb.history)
+        last_ep = np.full((E, S), -1, dtype=np.int64)
     goal, trap, starts, fixed = _env_inputs(world, envs, settings)
     streams = env_streams(rng, E)
     steps = np.zeros(E, dtype=np.int64)

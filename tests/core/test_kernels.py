@@ -176,7 +176,8 @@ def test_trigger_sweep_and_auroc_from_one_sort_equal_the_numpy_forms(trained):
             ks = np.array([math.ceil(f * len(states) - 1e-9) for f in fractions])
             flagged = np.zeros(world.n_states, dtype=bool)
             counts = np.zeros((3, 4), dtype=np.int64)
-            compiled(rank_stats)(scores[e], states, accurate[e], ks, ks[0], flagged, counts)
+            vals = scores[e, states]
+            compiled(rank_stats)(vals, states, np.argsort(vals, kind="stable"), accurate[e], ks, ks[0], flagged, counts)
             assert np.array_equal(flagged, ref_flag(scores[e:e + 1], evaluable[e:e + 1], 0.15)[0])
             for j, f in enumerate(fractions):
                 ref = ref_flag(scores[e:e + 1], evaluable[e:e + 1], f)[0]
@@ -265,3 +266,24 @@ def test_hucb_split_over_cores_draws_the_same_stream():
     got = M.historical_ucb(t, settings(), rng_used)
     assert np.array_equal(got, np.where(np.isnan(ucb), -np.inf, -(ucb - q)))
     assert rng_used.random() == ref_rng.random()  # the caller's stream ends where one pass would leave it
+
+
+@pytest.mark.parametrize("percentile,group,samples", [(90.0, 3, 0), (30.0, 3, 0), (50.0, 2, 7), (0.0, 1, 5),
+                                                       (100.0, 4, 30), (97.5, 3, 1), (12.5, 5, 64)])
+def test_hucb_selection_equals_a_full_sort(percentile, group, samples):
+    """HUCB keeps only the two order statistics it needs; any percentile gives the full sort's value."""
+    from core.sim.train import TrainedTables
+
+    rng = np.random.default_rng(int(percentile) + group)
+    t = TrainedTables.zeros(1, 3000, 20)
+    t.q[:] = rng.normal(size=t.q.shape)
+    t.hist[:] = np.round(rng.normal(size=t.hist.shape), 1)  # ties
+    t.hist_n[:] = rng.integers(0, 40, size=t.hist_n.shape)
+    st = settings(f"hucb.percentile={percentile}", f"hucb.group={group}", f"hucb.samples={samples}")
+    a = t.q.argmax(axis=-1)[..., None]
+    q = np.take_along_axis(t.q, a, axis=-1)[..., 0]
+    hist = np.take_along_axis(t.hist, a[..., None], axis=-2)[..., 0, :]
+    n = np.take_along_axis(t.hist_n, a, axis=-1)[..., 0]
+    ucb = ref_hucb(hist, n, group, st.hucb_samples, percentile, np.random.default_rng(2))
+    got = M.historical_ucb(t, st, np.random.default_rng(2))
+    assert np.array_equal(got, np.where(np.isnan(ucb), -np.inf, -(ucb - q)))
