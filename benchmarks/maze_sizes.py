@@ -1,20 +1,21 @@
 """Maze-size figure: each metric's TNR and the policy accuracy against maze size, deterministic and slipping.
 
     .venv/bin/python benchmarks/maze_sizes.py [--envs 12] [--slip 0.1] [--out docs/maze_sizes.png]
-                                              [--table docs/maze_sizes.md]
+                                              [--table docs/maze_sizes.md] [--replot]
 
 For each size the maze comes from the generator (`handover layouts generate
 RxC --density 0.2 --seed 0`), and the protocol runs with the budget rule
 (`train.episodes`, `train.max_steps` and `evaluate.horizon` all `auto`;
 docs/method.md, "Larger worlds"), everything else at its default: once with
 world.slip = 0 and once with the given slip. Each row's command is in the Markdown table, so one
-can be rerun alone. Prints the table as it goes; writes the figure and the
-table at the end.
+can be rerun alone. Prints the table as it goes; writes the figure, the
+table and the figures behind the plot (docs/maze_sizes.json) at the end.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -58,7 +59,7 @@ def plot(rows: list[dict], slips: tuple[float, ...], path: Path) -> None:
 
     from core.sim.metrics import LABELS
 
-    fig, axes = plt.subplots(1, len(slips), figsize=(5.2 * len(slips), 4.2), dpi=120, sharey=True)
+    fig, axes = plt.subplots(1, len(slips), figsize=(5.2 * len(slips), 4.8), dpi=120, sharey=True)
     colors = {"hucb": "#c0392b", "choice_difficulty": "#2e86c1", "gaussian_choice_difficulty": "#7d3c98",
               "count": "#7f8c8d"}
     for ax, slip in zip(axes, slips):
@@ -68,8 +69,8 @@ def plot(rows: list[dict], slips: tuple[float, ...], path: Path) -> None:
         for name in ORDER:
             ax.plot(x, [100 * (r["tnr"][name] or 0) for r in sub], "-s", color=colors[name], ms=4,
                     label=f"TNR {LABELS[name]}")
-        ax.axhline(91.8, color="k", ls=":", lw=1)
-        ax.axhline(82.7, color=colors["hucb"], ls=":", lw=1)
+        ax.axhline(91.8, color="k", ls=":", lw=1, label="paper: accuracy 91.8%")
+        ax.axhline(82.7, color=colors["hucb"], ls=":", lw=1, label="paper: HUCB TNR 82.7%")
         ax.set_xscale("log")
         ax.set_xticks(x)
         ax.set_xticklabels([r["size"] for r in sub], rotation=45, fontsize=8)
@@ -77,9 +78,10 @@ def plot(rows: list[dict], slips: tuple[float, ...], path: Path) -> None:
         ax.set_xlabel("maze (generated, density 0.2); budget: auto")
         ax.set_ylim(0, 102)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("% (dotted: the paper's 91.8% accuracy, 82.7% HUCB TNR)")
-    axes[-1].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+    axes[0].set_ylabel("%")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     fig.savefig(path)
     plt.close(fig)
 
@@ -91,9 +93,17 @@ def main() -> None:
     ap.add_argument("--slip", type=float, default=0.1, help="slip of the second panel (default 0.1)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "maze_sizes.png"))
     ap.add_argument("--table", default=str(ROOT / "docs" / "maze_sizes.md"))
+    ap.add_argument("--replot", action="store_true",
+                    help="redraw the figure from the figures the last run saved beside the table (.json), without running")
     args = ap.parse_args()
     t0 = time.perf_counter()
     slips = (0.0, args.slip)
+    data_path = Path(args.table).with_suffix(".json")
+    if args.replot:
+        rows = json.loads(data_path.read_text())
+        plot(rows, tuple(sorted({r["slip"] for r in rows})), Path(args.out))
+        print(f"figure written to {args.out} from {data_path}", file=sys.stderr)
+        return
     lines = ["| maze | slip | free cells | d | episodes | horizon | accuracy | HUCB TNR | CD TNR | GCD TNR | count TNR "
              "| TNR ranking | wall s | command |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = []
@@ -111,6 +121,7 @@ def main() -> None:
                          f"{pct(tnr['choice_difficulty'])} | {pct(tnr['gaussian_choice_difficulty'])} | "
                          f"{pct(tnr['count'])} | {rank} | {wall:.0f} | {command(size, slip, args)} |")
             print(lines[-1], file=sys.stderr, flush=True)
+    data_path.write_text(json.dumps(rows, indent=1) + "\n")
     plot(rows, slips, Path(args.out))
     text = "\n".join([
         f"Maze sizes ({args.envs} environments per run, seed {args.seed}, budget rule `auto`, generated mazes of "
