@@ -158,9 +158,21 @@ def chunk_size(world: World, settings: Settings) -> int:
     return max(1, CHUNK_BYTES // max(1, table_bytes(world, settings, 1)))
 
 
-def calibration_split(n_envs: int) -> int:
-    """Environments [0, n_cal) calibrate the threshold rules; [n_cal, n_envs) are held out (docs/method.md)."""
-    return n_envs // 2
+CALIBRATION_BYTES = 256 * 1024 * 1024
+"""Most memory the calibration environments' data may take (`CalibrationStore`)."""
+
+
+def calibration_split(n_envs: int, world: World | None = None) -> int:
+    """Environments [0, n_cal) calibrate the threshold rules; [n_cal, n_envs) are held out (docs/method.md).
+
+    n_cal is half of the environments, or as many of the first ones as fit
+    in CALIBRATION_BYTES when that is fewer (a very large maze), but at least 2.
+    """
+    half = n_envs // 2
+    if world is None or half < 2:
+        return half
+    fit = CALIBRATION_BYTES // max(1, CalibrationStore.bytes_per_env(world))
+    return int(min(half, max(2, fit)))
 
 
 def chunk_bounds(n_envs: int, n_cal: int, size: int) -> list[tuple[int, int]]:
@@ -209,6 +221,12 @@ class CalibrationStore:
         self.scores = {name: np.full((n_cal, F), np.nan) for name in METRICS}
         self.starts = {name: np.zeros((n_cal, n_starts), dtype=np.int64) for name in METRICS}
 
+    @staticmethod
+    def bytes_per_env(world: World, n_starts: int = 100) -> int:
+        """Memory one calibration environment takes: scores of every metric, actions, accuracy, starts."""
+        free_states = int(world.free.sum()) * 8
+        return free_states * (8 * len(METRICS) + 3) + 8 * n_starts * len(METRICS)
+
     def put(self, lo: int, world: World, envs, actions, optimal, accurate, evaluable, scores, starts) -> None:
         hi = lo + len(envs)
         cols = self.free_states
@@ -255,7 +273,7 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
     env_rng, train_rng, metric_rng, auto_rng = master.spawn(4)
     envs = draw_envs(layout, ev.envs, env_rng)
     u_of = slip_draws(master, len(envs), ev.autonomy_starts, ev.autonomy_max_steps, settings.world.slip)
-    n_cal = calibration_split(len(envs))
+    n_cal = calibration_split(len(envs), world)
     store = CalibrationStore(world, n_cal, ev.autonomy_starts) if n_cal else None
     per_env: dict[str, dict[str, list]] = {m: {} for m in METRICS}
     held: dict[str, dict[str, dict[str, list]]] = {r: {m: {} for m in METRICS} for r in RULES}
@@ -283,6 +301,7 @@ def run_evaluation(layout: Layout, settings: Settings, progress: Progress | None
         steps += tables.steps
         if lo >= n_cal and fits is None:
             fits = fit_rules(store, settings, u_of)
+            store = None  # fitted: the calibration data are not needed any more
         chunk = evaluate_tables(world, batch, tables, settings, metric_rng, auto_rng,
                                 {name: st[lo:hi] for name, st in starts.items()},
                                 fits=fits, u_of=None if u_of is None else (lambda e, _lo=lo: u_of(_lo + e)),

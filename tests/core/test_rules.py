@@ -245,3 +245,15 @@ def test_a_calibrated_rule_needs_two_environments():
         settings("handover.rule=rate", "evaluate.envs=1")
     r = run_evaluation(default_layout(), settings("evaluate.envs=1", "train.episodes=200"))
     assert r["metrics"]["hucb"]["rules"]["rate"]["tnr"] is None  # reported as absent, not invented
+
+
+def test_calibration_takes_half_the_environments_unless_they_do_not_fit():
+    from core.sim.evaluate import CALIBRATION_BYTES, CalibrationStore, calibration_split
+    from core.sim.generate import generate_layout
+    from core.sim.world import World
+
+    paper = World(default_layout())
+    assert calibration_split(200, paper) == 100 and calibration_split(3, paper) == 1 and calibration_split(1, paper) == 0
+    huge = World(generate_layout(128, 128, 0.2, 0))
+    n = calibration_split(200, huge)
+    assert 2 <= n < 100 and n * CalibrationStore.bytes_per_env(huge) <= CALIBRATION_BYTES
