@@ -1,6 +1,6 @@
 """Scaling benchmark: does the protocol cost grow with the work (training steps) rather than the maze?
 
-    .venv/bin/python benchmarks/bench_scaling.py [--envs 200] [--episodes 9000] [--skip-128]
+    .venv/bin/python benchmarks/bench_scaling.py [--envs 200] [--episodes 9000] [--repeat 2] [--skip-128]
 
 Runs `handover evaluate`'s full protocol (training, the four metrics, the
 oracle, the threshold rules, the supervised rollouts) with the default
@@ -13,8 +13,10 @@ memory is its own, and compiled kernels are loaded before the clock starts):
 
 Prints, from one run on this machine: wall time, training time and steps,
 wall time per training step for each, the ratio 64x64 / paper (target
-<= 1.5x), the 128 x 128 wall time (target: minutes) and the peak resident
-memory of each (target <= 1 GiB).
+<= 1.5x; the paper's maze and 64 x 64 run --repeat times, alternating, and
+the ratio takes the fastest run of each, since other work on a shared
+machine only ever adds time), the 128 x 128 wall time (target: minutes) and
+the peak resident memory of each (target <= 1 GiB).
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=200)
     ap.add_argument("--episodes", type=int, default=9000)
     ap.add_argument("--skip-128", action="store_true", help="only the paper's maze and 64 x 64")
+    ap.add_argument("--repeat", type=int, default=2,
+                    help="runs of the paper's maze and of 64 x 64, alternating; the ratio takes the best of each (default 2)")
     ap.add_argument("--child", metavar="MAZE", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -82,22 +86,23 @@ def main() -> None:
     print(f"machine: {machine()}")
     print(f"protocol: {args.envs} envs x {args.episodes} episodes, all defaults (4 metrics, 4 threshold rules, "
           "oracle, supervised rollouts)")
-    rows = {}
-    for name in MAZES:
-        if args.skip_128 and "128" in name:
-            continue
+    rows: dict[str, dict] = {}
+    order = ["paper 5x12", "random 64x64"] * args.repeat + ([] if args.skip_128 else ["random 128x128"])
+    for name in order:
         r = run_child(name, args.envs, args.episodes)
-        rows[name] = r
+        if name not in rows or r["wall"] < rows[name]["wall"]:
+            rows[name] = r  # the best of the repeats: other work on the machine only ever adds time
         per_step = r["wall"] / r["steps"] * 1e9
         train_step = r["train"] / r["steps"] * 1e9
         print(f"{name:>15}: {r['states']:>7,} states, {r['steps']:>11,} training steps, wall {r['wall']:6.1f} s "
               f"(training {r['train']:5.1f} s), {per_step:5.0f} ns per step ({train_step:3.0f} training, "
               f"{per_step - train_step:3.0f} the rest), peak {r['peak'] / 2**20:4.0f} MiB, accuracy "
-              f"{100 * r['accuracy']:.1f}%")
+              f"{100 * r['accuracy']:.1f}%", flush=True)
     paper, big = rows["paper 5x12"], rows["random 64x64"]
     ratio = (big["wall"] / big["steps"]) / (paper["wall"] / paper["steps"])
     train_ratio = (big["train"] / big["steps"]) / (paper["train"] / paper["steps"])
-    print(f"wall time per training step, 64x64 / paper: {ratio:.2f}x (target <= 1.5x); training alone: "
+    best = f"best of {args.repeat} runs each, alternating" if args.repeat > 1 else "one run each"
+    print(f"wall time per training step, 64x64 / paper ({best}): {ratio:.2f}x (target <= 1.5x); training alone: "
           f"{train_ratio:.2f}x")
     if "random 128x128" in rows:
         r = rows["random 128x128"]
