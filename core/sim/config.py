@@ -27,6 +27,7 @@ MAX_ENVS = 1_000_000
 MAX_AUTONOMY_STARTS = 10_000
 MAX_ROLLOUTS = 25_000_000  # envs x autonomy_starts: their start states are drawn up front
 MAX_SLIP = 0.5  # beyond this a forward move goes astray more often than not
+MAX_SLIP_DRAWS = 10_000_000  # autonomy_starts x autonomy_max_steps with slip: one environment's draws, 80 MB
 AUTO = "auto"
 """The word that lets the budget rule (`core.sim.budget`) set train.episodes, train.max_steps or evaluate.horizon."""
 
@@ -175,6 +176,8 @@ class Settings:
             ("handover.cost_error", math.isfinite(ho.cost_error) and ho.cost_error >= 0.0,
              "must be a finite number >= 0"),
             ("world.slip", 0.0 <= self.world.slip <= MAX_SLIP, f"must be in [0, {MAX_SLIP}]"),
+            ("evaluate.autonomy_max_steps", self.world.slip == 0.0 or ev.autonomy_starts * ev.autonomy_max_steps
+             <= MAX_SLIP_DRAWS, f"times evaluate.autonomy_starts must be at most {MAX_SLIP_DRAWS:,} with world.slip > 0"),
             ("evaluate.envs", 1 <= ev.envs <= MAX_ENVS, f"must be in [1, {MAX_ENVS:,}]"),
             ("evaluate.seed", ev.seed >= 0, "must be >= 0"),
             ("evaluate.horizon", ev.horizon == AUTO or ev.horizon >= 1, "must be >= 1 or 'auto'"),

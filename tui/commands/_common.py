@@ -14,7 +14,7 @@ if TYPE_CHECKING:  # the real imports stay inside the functions: --help must be 
 def add_settings_args(p: argparse.ArgumentParser) -> None:
     """--config FILE and repeated --set section.key=value."""
     p.add_argument("--config", metavar="FILE",
-                   help="YAML experiment file of settings (sections train, hucb, gaussian, handover, evaluate)")
+                   help="YAML experiment file of settings (sections train, hucb, gaussian, handover, evaluate, world)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one setting, e.g. --set hucb.score=absolute (repeatable; each setting once)")
 
