@@ -61,5 +61,5 @@ def test_cli_errors_are_one_line(tmp_path):
                        (("generate", "8x8", "--name", "two words"), "--name"),
                        (("generate", "8x8", "--out", str(tmp_path / "nope" / "m.yaml")), "m.yaml")):
         r = _cli(*args, cwd=tmp_path)
-        assert r.returncode == 2 and r.stderr.startswith(f"handover: error: ") and what in r.stderr
+        assert r.returncode == 2 and r.stderr.startswith("handover: error: ") and what in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
