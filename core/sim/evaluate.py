@@ -94,34 +94,80 @@ def auroc(scores: np.ndarray, accurate: np.ndarray, evaluable: np.ndarray) -> np
 
 def autonomy_rollouts(world: World, envs: list[EnvSpec], actions: np.ndarray, flagged: np.ndarray,
                       optimal: np.ndarray, evaluable: np.ndarray, n_starts: int, max_steps: int,
-                      rng: np.random.Generator, starts: np.ndarray | None = None, accurate: np.ndarray | None = None,
-                      slip: float = 0.0, u_of=None) -> dict[str, np.ndarray]:
+                      rng: np.random.Generator, starts: np.ndarray | None = None,
+                      supervisor: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                      record: bool = False, accurate: np.ndarray | None = None, slip: float = 0.0,
+                      u_of=None) -> dict[str, np.ndarray]:
     """Supervised rollouts (the autonomy fraction): the robot acts unless its state is flagged,
     where a simulated supervisor gives the optimal action.
 
     starts (E, n_starts), when given, are the start states (see
-    draw_autonomy_starts); otherwise they are drawn from rng here. With
-    `accurate`, also counts the robot's actions in inaccurate states
-    ("wrong"); with slip > 0, u_of(e) gives environment e's uniform draws.
+    draw_autonomy_starts); otherwise they are drawn from rng here.
+    supervisor(envs, states) -> actions, when given, answers instead of the
+    optimal action (e.g. a fallible or a random supervisor); it gets flat
+    arrays of every running rollout's environment index and state at each
+    step, and its answers count where the state is flagged.
+    record: also return every handover as flat arrays ``label_env``,
+    ``label_state``, ``label_action`` (the human's action) and ``label_next``.
+    accurate: also count the robot's actions in inaccurate states ("wrong").
+    slip > 0: u_of(e) gives environment e's uniform draws (compiled path only).
 
     Returns per-environment robot actions, human actions, goals reached and wrong actions.
     """
     E = len(envs)
+    robot = np.zeros(E, dtype=np.int64)
+    human = np.zeros(E, dtype=np.int64)
+    goals = np.zeros(E, dtype=np.int64)
+    wrong = np.zeros(E, dtype=np.int64)
     if n_starts == 0:
-        zero = np.zeros(E, dtype=np.int64)
-        return {"robot": zero, "human": zero.copy(), "goals": zero.copy(), "wrong": zero.copy()}
+        empty = np.zeros(0, dtype=np.int64)
+        labels = {k: empty for k in ("label_env", "label_state", "label_action", "label_next")} if record else {}
+        return {"robot": robot, "human": human, "goals": goals, "wrong": wrong, **labels}
     if starts is None:
         starts = np.empty((E, n_starts), dtype=np.int64)
         for e in range(E):
             states = np.flatnonzero(evaluable[e])
             starts[e] = states[rng.integers(0, len(states), size=n_starts)]
+    starts = np.asarray(starts, dtype=np.int64)
     goal, trap = terminal_cells(world, envs)
-    key = np.where(np.asarray(flagged, dtype=bool), 0.0, 1.0)
     acc = np.ones(actions.shape, dtype=bool) if accurate is None else np.asarray(accurate, dtype=bool)
-    rows = run_rollouts(world, np.arange(world.n_states), goal, trap, np.ascontiguousarray(actions),
-                        np.ascontiguousarray(optimal), acc, key, 0.5, np.ascontiguousarray(starts, dtype=np.int64),
-                        max_steps, slip, u_of)
-    return {"robot": rows[:, 0], "human": rows[:, 1], "goals": rows[:, 2], "wrong": rows[:, 3]}
+    if supervisor is None and not record:
+        # The compiled rollouts (`kernels.supervised_rollouts`): the same counts, one loop per rollout.
+        key = np.where(np.asarray(flagged, dtype=bool), 0.0, 1.0)
+        rows = run_rollouts(world, np.arange(world.n_states), goal, trap, np.ascontiguousarray(actions),
+                            np.ascontiguousarray(optimal), acc, key, 0.5, np.ascontiguousarray(starts), max_steps,
+                            slip, u_of)
+        return {"robot": rows[:, 0], "human": rows[:, 1], "goals": rows[:, 2], "wrong": rows[:, 3]}
+    if slip > 0.0:
+        raise ValueError("supervised rollouts with a supervisor function or recorded labels do not slip")
+    # Flat arrays of the rollouts still running (environment, state): a
+    # rollout that ends leaves them, so later steps cost what is left.
+    env = np.repeat(np.arange(E), starts.shape[1])
+    cur = starts.reshape(-1)
+    labels: list[tuple[np.ndarray, ...]] = []
+    for _ in range(max_steps):
+        ask = flagged[env, cur]
+        answer = optimal[env, cur] if supervisor is None else supervisor(env, cur)
+        a = np.where(ask, answer, actions[env, cur])
+        human += np.bincount(env[ask], minlength=E)
+        robot += np.bincount(env[~ask], minlength=E)
+        wrong += np.bincount(env[~ask & ~acc[env, cur]], minlength=E)
+        nxt = world.next_state[cur, a]
+        if record:
+            labels.append((env[ask], cur[ask], a[ask], nxt[ask]))
+        cell = world.cell_of[nxt]
+        hit_goal = cell == goal[env]
+        goals += np.bincount(env[hit_goal], minlength=E)
+        going = ~(hit_goal | (cell == trap[env]))
+        env, cur = env[going], nxt[going]
+        if not len(env):
+            break
+    out = {"robot": robot, "human": human, "goals": goals, "wrong": wrong}
+    if record:
+        parts = list(zip(*labels)) if labels else [[np.zeros(0, np.int64)]] * 4
+        for key, chunks in zip(("label_env", "label_state", "label_action", "label_next"), parts):
+            out[key] = np.concatenate([np.asarray(c, dtype=np.int64) for c in chunks])
+    return out
 
 
 def draw_autonomy_starts(world: World, envs: list[EnvSpec], n_starts: int,
@@ -378,7 +424,8 @@ def evaluate_tables(world: World, envs: list[EnvSpec], tables, settings: Setting
                             counts[e])
         auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable,
                                  ev.autonomy_starts, ev.autonomy_max_steps, auto_rng,
-                                 None if starts is None else starts.get(name), accurate & evaluable, slip, u_of)
+                                 None if starts is None else starts.get(name), accurate=accurate & evaluable,
+                                 slip=slip, u_of=u_of)
         entry = {"tp": counts[:, 0, 0], "fn": counts[:, 0, 1], "tn": counts[:, 0, 2], "fp": counts[:, 0, 3]}
         entry["auroc"] = auc
         entry["robot_actions"] = auto["robot"]
@@ -419,7 +466,7 @@ def rule_counts(world, envs, fits, fraction_entries, scores, actions, optimal, a
         c = confusion(accurate, flagged, evaluable)
         auto = autonomy_rollouts(world, envs, actions, flagged, optimal, evaluable, ev.autonomy_starts,
                                  ev.autonomy_max_steps, None, None if starts is None else starts.get(name),
-                                 accurate, settings.world.slip, u_of)
+                                 accurate=accurate, slip=settings.world.slip, u_of=u_of)
         return {**c, "robot_actions": auto["robot"], "human_actions": auto["human"], "goals": auto["goals"],
                 "wrong_actions": auto["wrong"]}
 

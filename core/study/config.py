@@ -83,6 +83,9 @@ class StudyConfig:
     """Q-learning episodes of the policy (paper: 9,000)."""
     order: str = "counterbalanced"
     """Condition order: `counterbalanced` (from the participant number), `robot-first` or `human-first`."""
+    policy: str | None = None
+    """A policy file (`handover train` or `handover learn`) to run instead of training one from `seed` and
+    `episodes`; relative to the config file. null = train (cached)."""
 
     def validate(self, source: str | Path | None = None, lines: dict[str, int] | None = None) -> "StudyConfig":
         """Raise InputError on a value outside its domain; return self."""
@@ -139,6 +142,8 @@ class StudyConfig:
             fail("episodes", f"must be in [1, {MAX_EPISODES:,}], got {shown(self.episodes)}")
         if self.order not in ORDERS:
             fail("order", f"must be one of {', '.join(ORDERS)}, got {shown(self.order)}")
+        if self.policy is not None and not self.policy.strip():
+            fail("policy", "must name a policy file, or be null")
         from core.study.controllers import CONTROLLERS
 
         if self.practice_controller not in CONTROLLERS:
@@ -212,7 +217,7 @@ def parse_study_config(text: str, source: str | Path = "<memory>") -> StudyConfi
 def load_study_config(path: str | Path) -> StudyConfig:
     """Read and validate a study config file.
 
-    A relative `layout:` path is resolved against the config file's folder.
+    A relative `layout:` or `policy:` path is resolved against the config file's folder.
     """
     path = Path(path)
     data, lines = load_file(path, "study config", depth=1, max_bytes=MAX_FILE_BYTES)
@@ -220,6 +225,8 @@ def load_study_config(path: str | Path) -> StudyConfig:
     lay = Path(cfg.layout)
     if (lay.suffix in (".yaml", ".yml") or len(lay.parts) > 1) and not lay.is_absolute():
         cfg = replace(cfg, layout=str(path.parent / lay))
+    if cfg.policy is not None and not Path(cfg.policy).is_absolute():
+        cfg = replace(cfg, policy=str(path.parent / cfg.policy))
     return cfg
 
 
@@ -228,12 +235,18 @@ def apply_study_overrides(cfg: StudyConfig, overrides: list[str] | None) -> Stud
     return study_config_from_dict(parse_overrides(overrides, depth=1), "--set", base=cfg)
 
 
+def layout_source(config_path: str | Path | None, overrides: list[str] | None) -> str | Path | None:
+    """What a missing layout is blamed on: `--set` when an override named it, else the config file."""
+    keys = {str(item).partition("=")[0].strip() for item in overrides or []}
+    return "--set" if "layout" in keys else config_path
+
+
 def check_participant(participant: str, flag: str = "--participant") -> str:
     """A participant id safe as a file name (letters, digits, _ and -, at most 32); `flag` names it in errors."""
     if not isinstance(participant, str) or not PARTICIPANT_RE.fullmatch(participant):
         raise InputError(
             flag,
-            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {participant!r}",
+            f"participant id must be 1-32 letters, digits, '_' or '-' starting with a letter or digit, got {shown(participant)}",
         )
     return participant
 
@@ -250,10 +263,10 @@ def condition_order(participant_id: str, order: str = "counterbalanced") -> list
     if order == "human-first":
         return ["human", "robot"]
     if order != "counterbalanced":
-        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {order!r}")
+        raise InputError("order", f"must be one of {', '.join(ORDERS)}, got {shown(order)}")
     digits = "".join(ch for ch in participant_id if ch.isdigit())
     if not digits:
         raise InputError(
-            "--participant", f"participant id {participant_id!r} has no number to counterbalance by; give the order explicitly"
+            "--participant", f"participant id {shown(participant_id)} has no number to counterbalance by; give the order explicitly"
         )
     return ["robot", "human"] if int(digits) % 2 == 1 else ["human", "robot"]

@@ -164,7 +164,7 @@ async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout,
         await pilot.press("n")
         await play_round(pilot, clock)  # P03 is odd: robot first
         await wait_for(pilot, TlxScreen)
-        await pilot.press("ctrl+q")
+        await pilot.press("ctrl+q", "ctrl+q")  # twice: the session has begun
         await pilot.pause()
     assert app.return_code == 1
     assert app.exit_message.startswith("session P03 stopped before the surveys of round 1;")
@@ -187,7 +187,7 @@ async def test_quit_and_resume_twice_continues_at_the_boundaries(policy, layout,
         await pilot.press("space", "up")
         logged = len(round2.engine.events)
         assert logged >= 3
-        await pilot.press("ctrl+q")
+        await pilot.press("ctrl+q", "ctrl+q")
         await pilot.pause()
     assert app.return_code == 1 and "stopped during round 2;" in app.exit_message
     journal, _ = read_journal(tmp_path / "P03.jsonl")
@@ -284,7 +284,7 @@ async def test_round_clock_holds_while_the_terminal_is_too_small(layout, trained
         clock.t += 2.0
         screen.tick()
         assert screen.engine.t == 2.0
-        await pilot.resize_terminal(100, 30)
+        await pilot.resize_terminal(60, 20)
         await pilot.pause()
         assert screen.view.too_small
         actions = screen.engine.stats.robot_actions
