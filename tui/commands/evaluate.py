@@ -10,7 +10,8 @@ def register(sub) -> None:
         "evaluate",
         help="train policies over random environments and score the four handover triggers (paper Fig. 5)",
         description="Train --envs environments (random goal and trap) for --episodes episodes each, then score "
-        "the handover trigger of each confidence metric against the accuracy oracle.",
+        "the handover trigger of each confidence metric against the accuracy oracle, and the threshold rules "
+        "(handover.rule: fraction, rate, cost, risk) side by side on held-out environments.",
     )
     add_layout_arg(p)
     p.add_argument("--envs", type=int, default=None, help="environments (default 200)")
