@@ -1,6 +1,6 @@
 """Maze-size figure: each metric's TNR and the policy accuracy against maze size, deterministic and slipping.
 
-    .venv/bin/python benchmarks/maze_sizes.py [--envs 12] [--slip 0.1] [--out docs/maze_sizes.png]
+    .venv/bin/python benchmarks/maze_sizes.py [--envs 8] [--slip 0.1] [--out docs/maze_sizes.png]
                                               [--table docs/maze_sizes.md] [--replot]
 
 For each size the maze comes from the generator (`handover layouts generate
@@ -88,7 +88,7 @@ def plot(rows: list[dict], slips: tuple[float, ...], path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--envs", type=int, default=12, help="environments per run (default 12)")
+    ap.add_argument("--envs", type=int, default=8, help="environments per run (default 8)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--slip", type=float, default=0.1, help="slip of the second panel (default 0.1)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "maze_sizes.png"))
