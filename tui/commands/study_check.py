@@ -51,6 +51,22 @@ def _seconds(s: float) -> str:
     return f"{s:.1f} s"
 
 
+def rule_text(cfg) -> str:
+    """The config's rule for the flagged states, in a few words."""
+    rule = getattr(cfg, "handover_rule", "fraction")
+    if rule == "rate":
+        per_minute = getattr(cfg, "handover_alarms_per_minute", None)
+        return (f"rule rate, {per_minute:g} alarms a minute" if per_minute is not None
+                else f"rule rate, {cfg.handover_rate:g} per 100 actions")
+    if rule == "risk":
+        return f"rule risk, {cfg.handover_risk:g} at {cfg.handover_risk_confidence:g} confidence"
+    if rule == "cost":
+        return f"rule cost, {cfg.handover_cost_handover:g} a handover vs {cfg.handover_cost_error:g} an error"
+    if cfg.handover_threshold is not None:
+        return f"threshold {cfg.handover_threshold:g}"
+    return f"fraction {cfg.handover_fraction:g}"
+
+
 def config_item(args) -> tuple[Item, Any, Path]:
     from core.errors import InputError
     from core.resources import studies_dir
@@ -62,8 +78,7 @@ def config_item(args) -> tuple[Item, Any, Path]:
         cfg = apply_study_overrides(load_study_config(path), args.overrides)
     except InputError as exc:
         return Item("config", False, str(exc)), None, path
-    rule = (f"threshold {cfg.handover_threshold:g}" if cfg.handover_threshold is not None
-            else f"fraction {cfg.handover_fraction:g}")
+    rule = rule_text(cfg)
     sets = f" with --set {', '.join(args.overrides)}" if args.overrides else ""
     practice = "untimed practice" if cfg.practice_s <= 0 else f"practice {cfg.practice_s:g} s"
     text = (f"{shown_path}{sets}: two rounds of {cfg.round_s:g} s, {practice}, robot {cfg.action_rate_hz:g} actions/s, "
@@ -117,8 +132,7 @@ def flagged_item(cfg, policy) -> Item:
     controller = make_controller("robot", policy=policy, **cfg.controller_params("robot"))
     flagged = int(controller.unconfident.sum())
     evaluable = int(policy.evaluable.sum())
-    rule = (f"threshold {cfg.handover_threshold:g}" if cfg.handover_threshold is not None
-            else f"fraction {cfg.handover_fraction:g}")
+    rule = rule_text(cfg)
     text = (f"{flagged} of {evaluable} evaluable states ({flagged / max(evaluable, 1):.1%}) flagged under "
             f"{cfg.metric}, {rule}: the robot-initiated round alarms there")
     if flagged == 0:
