@@ -43,7 +43,7 @@ import numpy as np
 from core.analysis.pilot import (MODEL_VERSION, SURVEY_S, Act, Experience, PilotResult, RoundBehaviour,
                                  draw_participant, final_answers, participant_id, pilot_time, sus_answers,
                                  tlx_answers)
-from core.errors import InputError
+from core.errors import InputError, shown
 
 DEFAULT_SIZE = (80, 24)
 """Terminal size of the headless app unless --size says otherwise."""
@@ -51,8 +51,6 @@ ACTION_KEYS = {0: "left", 1: "right", 2: "up"}
 """The arrow a person presses for each action (l/r/f work as well)."""
 KEY_NAMES = {"left": "←", "right": "→", "up": "↑", "down": "↓", "space": "Space", "enter": "Enter",
              "tab": "Tab", "ctrl+s": "Ctrl+S"}
-FREE_TEXT = "synthetic participant (handover pilot)"
-"""What the participant types into the final survey's free-text field (the engine-level pilot's text)."""
 PRACTICE_S = 4.0
 """Round seconds the practice takes (less when the config's practice is shorter)."""
 LOOP_TURNS = 30
@@ -106,7 +104,7 @@ def parse_size(text: str) -> tuple[int, int]:
     """'80x24' as (80, 24); InputError otherwise."""
     m = re.fullmatch(r"\s*(\d{1,4})\s*[xX]\s*(\d{1,4})\s*", str(text))
     if not m:
-        raise InputError("--size", f"expected WIDTHxHEIGHT such as 80x24, got {text!r}")
+        raise InputError("--size", f"expected WIDTHxHEIGHT such as 80x24, got {shown(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if not (20 <= w <= 1000 and 5 <= h <= 500):
         raise InputError("--size", f"width must be 20-1000 and height 5-500, got {w}x{h}")
@@ -114,6 +112,7 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def _study_app_class():
+    # Made on first use, so that importing this module does not import Textual.
     from .study_app import STREAM_CARDS, STREAM_ENGINE, StudyApp
 
     class PilotStudyApp(StudyApp):
@@ -124,6 +123,8 @@ def _study_app_class():
             self.round_streams = round_streams
 
         def _rng(self, stream: int, index: int) -> np.random.Generator:
+            # A study seeds its rounds from the config; the pilot's participant k has its own streams, and
+            # the engine-level pilot's robot spawns and card deals come from them.
             if index in self.round_streams and stream in (STREAM_ENGINE, STREAM_CARDS):
                 return self.round_streams[index][0 if stream == STREAM_ENGINE else 1]
             return super()._rng(stream, index)
