@@ -181,3 +181,16 @@ def test_a_screen_that_fails_to_draw_is_named(policy, tmp_path, monkeypatch):
     with pytest.raises(AppPilotError, match=r"^SIM01: practice at 80x24: key 'Enter': the app failed: RuntimeError: "
                        r"cannot draw the maze$"):
         run_app_participant(1, N, policy, CFG, SEED, tmp_path, (80, 24))
+
+
+def test_with_learning_between_rounds_both_pilots_agree(policy, tmp_path):
+    # Round 2 runs the policy learned from round 1's human actions: the app learns it in a worker, the
+    # engine-level pilot in line; the participant model drives with that round's policy in both.
+    from dataclasses import replace
+
+    cfg = replace(CFG, learn_between_rounds="margin", round_s=12.0)
+    app = run_app_pilot(1, policy, cfg, SEED, tmp_path / "app", (80, 24))
+    engine = pilot.run_pilot(1, policy, cfg, seed=SEED, sessions_dir=tmp_path / "engine")
+    a, e = json.loads(app[0].path.read_text()), json.loads(engine[0].path.read_text())
+    assert a["rounds"][1].get("learned") is not None
+    assert differences(a, e) == []
