@@ -1,0 +1,61 @@
+"""`handover watch`: follow the sessions of a folder live, read-only, from a second terminal."""
+
+from __future__ import annotations
+
+INTERVAL_RANGE = (0.1, 10.0)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "watch",
+        help="follow the sessions of a folder live (read-only; a second terminal or SSH)",
+        description="Follow the journals of the sessions in a folder while the study writes them: a list of "
+        "the sessions (status, where each stands, the round clock and the counters) and, for the selected "
+        "one, the robot, who is in control, alarms, the cards and the counters at the live end of its "
+        "journal. Read-only: it never writes into the folder, never creates a file there and never takes a "
+        "session's lock (it only asks the kernel who holds it). Reads only what was appended since its last "
+        "look. Keys: ↑/↓ pick a session; q quit. No mouse needed.",
+    )
+    p.add_argument("folder", nargs="?", default="sessions", metavar="DIR",
+                   help="the sessions folder (default: sessions); its top level is watched")
+    p.add_argument("--participant", default=None, metavar="ID", help="select this session (as soon as it appears)")
+    p.add_argument("--no-pilot", action="store_true", help="leave pilot (simulated) sessions out of the list")
+    p.add_argument("--interval", type=float, default=None, metavar="S",
+                   help="seconds between two looks at the folder (default 0.5)")
+    p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
+    p.add_argument("--theme", default=None, metavar="NAME",
+                   help="colours: handover-dark (default), handover-light, handover-contrast, or a Textual theme")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import math
+    import os
+    from pathlib import Path
+
+    from core.errors import InputError
+
+    folder = Path(args.folder)
+    if not folder.exists():
+        raise InputError(folder, "no such folder")
+    if not folder.is_dir():
+        raise InputError(folder, "not a folder; give the sessions folder")
+    if args.participant is not None:
+        from core.study.config import check_participant
+
+        check_participant(args.participant)
+    interval = args.interval
+    if interval is not None and not (math.isfinite(interval) and INTERVAL_RANGE[0] <= interval <= INTERVAL_RANGE[1]):
+        raise InputError("--interval", f"must be in [{INTERVAL_RANGE[0]:g}, {INTERVAL_RANGE[1]:g}] seconds, "
+                                       f"got {interval:g}")
+    from ._common import check_theme
+
+    check_theme(args.theme)
+    if args.no_color:
+        os.environ["NO_COLOR"] = "1"
+    from tui.watch_app import POLL_S, WatchApp
+
+    app = WatchApp(folder, participant=args.participant, include_pilot=not args.no_pilot,
+                   interval=interval or POLL_S, mono=args.no_color, theme=args.theme)
+    app.run()
+    return int(app.return_code or 0)
