@@ -24,6 +24,9 @@ from typing import Any
 
 from core.study.replay import RoundTimeline, make_timeline
 
+HEAD_BYTES = 256
+"""The journal's first bytes, compared at every read: a file rewritten in place under the same name (and
+grown past the last offset) shows up as a different start."""
 READ_CHUNK = 4 << 20
 """Most bytes read in one poll (a huge journal is taken in over several polls)."""
 MAX_LINE = 4 << 20
@@ -52,6 +55,7 @@ class JournalFollower:
         self.offset = 0
         """Bytes of the file consumed (complete lines, plus the partial tail held in `_tail`)."""
         self._tail = b""
+        self._head = b""
         self._ino: tuple[int, int] | None = None
         self._skipping = False
         self.bad_lines = 0
@@ -59,7 +63,9 @@ class JournalFollower:
         self.reads = 0
         """Reads of the file so far (each reads only new bytes)."""
         self.bytes_read = 0
-        """Bytes read so far."""
+        """Bytes of new lines read so far (each byte of the file once, unless it was rewritten)."""
+        self.check_bytes = 0
+        """Bytes of the file's start read again to check it is still the same file (`HEAD_BYTES` a read)."""
 
     @property
     def pending_bytes(self) -> int:
@@ -75,7 +81,7 @@ class JournalFollower:
             return out
         ino = (st.st_dev, st.st_ino)
         if self._ino is not None and (ino != self._ino or st.st_size < self.offset):
-            self.offset, self._tail, self._skipping = 0, b"", False
+            self.offset, self._tail, self._head, self._skipping = 0, b"", b"", False
             out.reset = True
         self._ino = ino
         if st.st_size <= self.offset:
@@ -88,11 +94,17 @@ class JournalFollower:
         try:
             # Still the same file? (It may have been replaced between the stat and the open.)
             fst = os.fstat(fd)
-            if (fst.st_dev, fst.st_ino) != self._ino:
+            same_start = True
+            if self._head:
+                self.check_bytes += len(self._head)
+                same_start = os.pread(fd, len(self._head), 0) == self._head
+            if (fst.st_dev, fst.st_ino) != self._ino or not same_start:
                 self._ino = (fst.st_dev, fst.st_ino)
-                self.offset, self._tail, self._skipping = 0, b"", False
+                self.offset, self._tail, self._head, self._skipping = 0, b"", b"", False
                 out.reset = True
             data = os.pread(fd, min(READ_CHUNK, max(0, fst.st_size - self.offset)), self.offset)
+            if len(self._head) < HEAD_BYTES and self.offset < HEAD_BYTES:
+                self._head = (self._head + data)[:HEAD_BYTES]
         except OSError:
             out.missing = True
             return out
