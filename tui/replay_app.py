@@ -123,6 +123,8 @@ class ReplayApp(ThemedApp, App[int]):
         self._show()
         if self.policy_note:
             self.notify(f"No confidence maps: {self.policy_note}.", title="replay", timeout=8)
+        for note in self.session.notes:
+            self.notify(note, title="replay", timeout=8)
         if self.autotick:
             self.set_interval(1.0 / TICK_HZ, self.tick)
 

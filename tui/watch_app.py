@@ -108,7 +108,7 @@ class WatchApp(ThemedApp, App[int]):
             table.add_column(Text(name + " "), key=name)
         yield table
         with Container(id="main"):
-            yield Static("no session yet", id="placeholder", markup=False)
+            yield Static("", id="placeholder", markup=False)
         yield Static("", id="event-line", markup=False)
         yield Footer()
 
@@ -169,21 +169,23 @@ class WatchApp(ThemedApp, App[int]):
         line = self.query_one("#event-line", Static)
         main = self.query_one("#main", Container)
         replay = session.replay if session is not None else None
-        key = (self.selected, id(replay)) if replay is not None else None
+        key = (self.selected, id(replay) if replay is not None else None)
         if key != self._view_key:
             self._view_key = key
             await main.remove_children()
             self.view = None
             if replay is None:
-                what = "no session yet" if session is None else \
-                    f"{excerpt(session.participant, 24)}: {excerpt(session.stage(), 40)}; no round played yet"
-                await main.mount(Static(what, id="placeholder", markup=False))
+                await main.mount(Static("", id="placeholder", markup=False))
             else:
                 view = SupervisionView(replay, LayoutOnly(session.layout), replay.cards, lambda: replay.t,
                                        mono=self.mono, show_heatmap=False, readonly=True, id="supervision")
                 view.can_focus = False  # the list keeps the keys
                 self.view = view
                 await main.mount(view)
+        if self.view is None:
+            what = "no session in this folder yet" if session is None else \
+                f"{excerpt(session.participant, 24)}: {excerpt(session.stage(), 40)}; no round played yet"
+            self.query_one("#placeholder", Static).update(what)
         if session is None:
             line.update("")
             return
