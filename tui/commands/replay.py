@@ -96,13 +96,14 @@ def print_check(session) -> int:
         table.add_column(col, justify="left" if col in ("round", "record") else "right", no_wrap=True)
     bad = 0
     problems = []
+    starred: list[str] = []
     for i, timeline in enumerate(session.rounds):
         replay = session.replay(i)
         replay.goto(replay.count)
         counts = replay.snapshot.counts()
         diff = compare_counts(counts, timeline.record)
         if timeline.record is None:
-            verdict = Text(f"none: {timeline.status}", style="yellow")
+            verdict = Text("none", style="yellow")
         elif diff:
             bad += 1
             verdict = Text("DIFFERS", style="bold red")
@@ -111,10 +112,15 @@ def print_check(session) -> int:
             verdict = Text("same", style="green")
         label = f"{timeline.index + 1} {excerpt(timeline.condition, 12)}"
         if timeline.attempt > 1 or not timeline.ended:
-            label += f" #{timeline.attempt}"
+            label += "*" * (len(starred) + 1)
+            why = f" ({excerpt(timeline.note, 80)})" if timeline.note else ""
+            starred.append(f"{label.split()[-1][len(timeline.condition):]} {timeline.label}{why}: "
+                           + ("played to its end" if timeline.ended else "replayed up to its last event"))
         table.add_row(Text(label), str(replay.count), f"{replay.t:.1f}",
                       *(str(counts[k]) for k in COUNT_KEYS), verdict)
     console.print(table)
+    for line in starred:
+        console.print(Text(line), soft_wrap=True)
     for p in problems:
         console.print(Text("  " + p), soft_wrap=True)
     for note in session.notes:

@@ -22,6 +22,8 @@ def register(sub) -> None:
     p.add_argument("--no-pilot", action="store_true", help="leave pilot (simulated) sessions out of the list")
     p.add_argument("--interval", type=float, default=None, metavar="S",
                    help="seconds between two looks at the folder (default 0.5)")
+    p.add_argument("--once", action="store_true",
+                   help="no screen: print the session list once and exit (for scripts, or a quick look)")
     p.add_argument("--no-color", action="store_true", help="glyph shades instead of colours (also NO_COLOR=1)")
     p.add_argument("--theme", default=None, metavar="NAME",
                    help="colours: handover-dark (default), handover-light, handover-contrast, or a Textual theme")
@@ -48,6 +50,8 @@ def run(args) -> int:
     if interval is not None and not (math.isfinite(interval) and INTERVAL_RANGE[0] <= interval <= INTERVAL_RANGE[1]):
         raise InputError("--interval", f"must be in [{INTERVAL_RANGE[0]:g}, {INTERVAL_RANGE[1]:g}] seconds, "
                                        f"got {interval:g}")
+    if args.once:
+        return print_once(folder, include_pilot=not args.no_pilot)
     from ._common import check_theme
 
     check_theme(args.theme)
@@ -59,3 +63,32 @@ def run(args) -> int:
                    interval=interval or POLL_S, mono=args.no_color, theme=args.theme)
     app.run()
     return int(app.return_code or 0)
+
+
+def print_once(folder, include_pilot: bool) -> int:
+    """The session list as the live view shows it, printed once."""
+    from rich.console import Console
+    from rich.table import Table
+    from rich.text import Text
+
+    from core.analysis.live import FolderWatch
+    from tui.watch_app import COLUMNS, row_cells, status_words
+
+    watch = FolderWatch(folder, include_pilot=include_pilot)
+    watch.poll()
+    rows = watch.rows()
+    console = Console(highlight=False)
+    table = Table(box=None, pad_edge=False, padding=(0, 1, 0, 0))
+    for name in COLUMNS:
+        table.add_column(name, no_wrap=True)
+    for row in rows:
+        table.add_row(*(Text(c.plain.rstrip(), style=c.style) for c in row_cells(row)))
+    console.print(Text(f"{len(rows)} session(s) in {folder}" + (" (* pilot)" if any(r.pilot for r in rows) else "")))
+    if rows:
+        console.print(table)
+        for row in rows:
+            if row.holder or row.status in ("writing", "unreadable"):
+                console.print(Text(f"{row.participant}: {status_words(row)}"), soft_wrap=True)
+    if watch.error:
+        console.print(Text(f"note: {watch.error}"))
+    return 0
