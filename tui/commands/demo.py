@@ -88,7 +88,11 @@ def run(args) -> int:
         mono=args.no_color,
         theme=args.theme,
     )
-    app.run()
+    try:
+        app.run()
+    finally:
+        app._stopping = True  # a training thread still running stops at its next progress report
+        app.unhook_signals()
     message = getattr(app, "exit_message", None)
     if message:
         import sys
