@@ -27,6 +27,7 @@ from textual.binding import Binding
 from textual.containers import Container
 from textual.widgets import Footer, Header, Static
 
+from core.errors import excerpt
 from core.study.replay import RoundReplay, SessionReplay, describe_event
 
 from .themes import ThemedApp
@@ -169,7 +170,7 @@ class ReplayApp(ThemedApp, App[int]):
 
     def _sub_title(self) -> str:
         s = self.session
-        return (f"{s.participant}{' (pilot)' if s.pilot else ''} · {self.position + 1} of {len(s.rounds)}: "
+        return (f"{excerpt(s.participant, 40)}{' (pilot)' if s.pilot else ''} · {self.position + 1} of {len(s.rounds)}: "
                 f"{self.replay.timeline.label}")
 
     # -- actions ------------------------------------------------------------------

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from core.analysis.roster import PILOT_LOCK, _sort_key, step_text
-from core.errors import InputError
+from core.errors import InputError, excerpt
 from core.study.follow import JournalFollower, LiveJournal
 from core.study.lock import holder
 from core.study.replay import RoundReplay, log_env, log_layout
@@ -277,7 +277,7 @@ class FolderWatch:
             who = holder(self.folder, stem)
             if who is None and session.journal.pilot and not session.journal.closed:
                 who = holder(self.folder, PILOT_LOCK)
-            text = who.describe() if who is not None else None
+            text = excerpt(who.describe(), 160) if who is not None else None
             if text != session.holder:
                 session.holder = text
                 changed.add(stem)

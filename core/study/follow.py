@@ -16,12 +16,13 @@ the writer closed it. It is the incremental twin of
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from core.errors import InputError
+from core.files import parse_json
 from core.study.replay import RoundTimeline, make_timeline
 
 HEAD_BYTES = 256
@@ -126,8 +127,8 @@ class JournalFollower:
             if not piece.strip():
                 continue
             try:
-                entry = json.loads(piece.decode("utf-8"))
-            except (UnicodeDecodeError, ValueError, RecursionError):
+                entry = parse_json(piece.decode("utf-8"), self.path)
+            except (UnicodeDecodeError, InputError, RecursionError):
                 entry = None
             if isinstance(entry, dict) and "kind" in entry:
                 out.entries.append(entry)

@@ -52,8 +52,6 @@ COUNT_KEYS = ("targets_found", "traps", "matches", "handovers", "alarms", "robot
 UNKNOWN_FACE = "?"
 """A card's face before the log has shown it (only face-down cards: a shown face is always logged)."""
 DEFAULT_CARD_PAIRS = 8
-MAX_JOURNAL_BYTES = 256 << 20
-"""Largest journal a replay reads (as the roster: a two-round session writes well under 1 MB)."""
 MAX_EVENTS = 1_000_000
 """Events of one round a replay takes (a 2-minute round logs a few hundred)."""
 
@@ -119,7 +117,7 @@ class RoundTimeline:
     @property
     def label(self) -> str:
         """"round 1 (robot)", "round 2 (human), attempt 1, aborted"."""
-        out = f"round {self.index + 1} ({self.condition})"
+        out = f"round {self.index + 1} ({excerpt(self.condition, 20)})"
         if self.attempt > 1 or self.status == "aborted":
             out += f", attempt {self.attempt}"
         if self.status != "ended":
@@ -659,12 +657,6 @@ def load_replay(path: str | Path) -> SessionReplay:
     path = Path(path)
     notes: list[str] = []
     if path.suffix == ".jsonl":
-        try:
-            size = path.stat().st_size
-        except OSError:
-            size = 0  # read_journal names the problem
-        if size > MAX_JOURNAL_BYTES:
-            raise InputError(path, f"too large for a session journal ({size:,} bytes; at most {MAX_JOURNAL_BYTES:,})")
         lines, torn = read_journal(path)
         head, rounds = journal_rounds(lines, path)
         if torn:

@@ -229,7 +229,7 @@ def test_what_cannot_be_replayed_is_one_line(tmp_path):
         with pytest.raises(InputError, match="nothing to replay"):
             load_replay(path)
     (tmp_path / "bad.json").write_text("{")
-    with pytest.raises(InputError, match="not valid JSON"):
+    with pytest.raises(InputError, match=r"bad\.json:1: truncated JSON"):
         load_replay(tmp_path / "bad.json")
 
 

@@ -187,3 +187,20 @@ def test_the_command_checks_a_pilot_log_and_refuses_bad_options(pilot_dir, capsy
     assert main(["replay", str(pilot_dir / "nope.json")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("handover: error: ") and "no such file" in err and err.count("\n") == 1
+
+
+async def test_text_from_the_log_is_shown_as_text(pilot_dir, tmp_path, capsys):
+    import json
+
+    nasty = "\x1b[2J\x1b]0;owned\x07[/x][bold]"
+    data = json.loads((pilot_dir / "SIM01.json").read_text())
+    data["participant"] = nasty  # a hand-edited record: the id is any text
+    path = tmp_path / "SIM01.json"
+    path.write_text(json.dumps(data))
+    assert main(["replay", str(path), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\x07" not in out and "\\x1b[2J" in out
+    app = ReplayApp(load_replay(path), wall=Wall(), autotick=False)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        assert "\x1b" not in app.sub_title and "\\x1b" in app.sub_title
