@@ -24,11 +24,13 @@ from typing import Any, Callable
 
 from textual.app import App, ComposeResult
 from textual.binding import Binding
+from textual.css.query import NoMatches
 from textual.containers import Container
 from textual.widgets import Footer, Header, Static
 
 from core.errors import excerpt
-from core.study.replay import RoundReplay, SessionReplay, describe_event
+from core.study.replay import RoundReplay, describe_event
+from core.study.replay_log import SessionReplay
 
 from .themes import ThemedApp
 from .widgets.status import clock_text
@@ -142,15 +144,18 @@ class ReplayApp(ThemedApp, App[int]):
 
     def tick(self) -> None:
         """Move the view to the replay clock (the interval timer calls it; tests call it)."""
-        if not self.playing or self.view is None:
+        if not self.playing or self.view is None or not self.view.is_mounted:
             return
         if self.view.too_small:
             self._anchor()  # hidden behind "terminal too small": the replay waits
             return
-        self.view.advance(self.clock())
-        if self.replay.at_end:
-            self.playing = False
-        self._show()
+        try:
+            self.view.advance(self.clock())
+            if self.replay.at_end:
+                self.playing = False
+            self._show()
+        except NoMatches:
+            pass  # the timer can fire while the app closes, after its widgets are gone
 
     def _show(self) -> None:
         """Status note, event line and footer after anything moved."""

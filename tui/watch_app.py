@@ -21,6 +21,7 @@ from rich.text import Text
 from textual import on
 from textual.app import App, ComposeResult
 from textual.binding import Binding
+from textual.css.query import NoMatches
 from textual.containers import Container
 from textual.widgets import DataTable, Footer, Header, Static
 
@@ -123,8 +124,11 @@ class WatchApp(ThemedApp, App[int]):
         """Look at the folder once and show what changed (the timer calls it; tests call it)."""
         self.watch.poll()
         self.polls += 1
-        self._update_table()
-        await self._update_view()
+        try:
+            self._update_table()
+            await self._update_view()
+        except NoMatches:
+            pass  # the timer can fire while the app closes, after its widgets are gone
 
     def _update_table(self) -> None:
         table = self.query_one("#sessions", DataTable)

@@ -32,13 +32,14 @@ import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 from core.analysis.roster import PILOT_LOCK, _sort_key, step_text
 from core.errors import InputError, excerpt
 from core.study.follow import JournalFollower, LiveJournal
 from core.study.lock import holder
-from core.study.replay import RoundReplay, log_env, log_layout
+from core.study.replay import RoundReplay
+from core.study.replay_log import log_env, log_layout
 
 WRITING_S = 30.0
 """An open journal written this recently, with no lock, counts as being written."""

@@ -23,7 +23,8 @@ from typing import Any
 
 from core.errors import InputError
 from core.files import parse_json
-from core.study.replay import RoundTimeline, make_timeline
+from core.study.replay import RoundTimeline
+from core.study.replay_log import make_timeline
 
 HEAD_BYTES = 256
 """The journal's first bytes, compared at every read: a file rewritten in place under the same name (and

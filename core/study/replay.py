@@ -21,9 +21,7 @@ from the start.
 `RoundReplay` exposes the surface `tui.widgets.supervision.SupervisionView`
 draws from (the engine's `state`, `pose`, `in_control`, ..., and a card game
 in `cards`), so the supervision view shows a replay as it showed the round.
-`load_replay` reads a record (``P07.json``, complete or not: the rounds that
-ended) or a journal alone (``P07.jsonl``: every attempt at a round, a round
-cut short replayed up to its last event).
+Reading a session's files into rounds is `core.study.replay_log`.
 """
 
 from __future__ import annotations
@@ -31,13 +29,11 @@ from __future__ import annotations
 import bisect
 import json
 import math
-from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
+from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Iterable, Sequence
 
 from core.errors import InputError, excerpt
-from core.sim.layout import Layout, layout_from_dict, load_named_layout
-from core.sim.world import EnvSpec, env_for_seed, pose_of
+from core.sim.world import EnvSpec, pose_of
 from core.study.cards import grid_shape
 from core.study.controllers.base import HUMAN, ROBOT
 
@@ -586,228 +582,6 @@ class RoundReplay:
         return []
 
 
-# ---- reading a session --------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SessionReplay:
-    """A session's rounds, ready to play back."""
-
-    source: str
-    """The file read."""
-    participant: str
-    """Participant id."""
-    pilot: bool
-    """A pilot (e.g. simulated) session."""
-    complete: bool
-    """The session reached its end."""
-    config: dict
-    """The study config as logged."""
-    layout: Layout
-    """The maze."""
-    env: EnvSpec
-    """Goal and trap."""
-    env_source: str
-    """Where goal and trap came from ("the layout and seed 0", "the round events")."""
-    policy_info: dict
-    """The log's policy block (sha256, seed, episodes)."""
-    condition_order: tuple[str, ...]
-    """The two conditions in playing order."""
-    rounds: tuple[RoundTimeline, ...]
-    """Every round (attempt) to replay, in playing order."""
-    from_journal: bool
-    """Read from the journal (else from the record)."""
-    notes: tuple[str, ...] = ()
-    """What the reader noticed (a torn last line, rounds that cannot be shown)."""
-
-    @property
-    def n_cards(self) -> int:
-        """Cards on a board: twice the config's pairs (more if an event names a higher card)."""
-        pairs = self.config.get("card_pairs") if isinstance(self.config, dict) else None
-        n = 2 * (int(pairs) if isinstance(pairs, int) and not isinstance(pairs, bool) and pairs > 0
-                 else DEFAULT_CARD_PAIRS)
-        for r in self.rounds:
-            for e in r.events:
-                i = e.get("index") if e.get("type") == "card_flip" else None
-                if isinstance(i, int) and not isinstance(i, bool) and 0 <= i < 4096:
-                    n = max(n, i + 1)
-        return n + n % 2
-
-    def round_for(self, number: int | None) -> int:
-        """Position in `rounds` of round `number` (1-based; its last attempt that ended, else its last);
-        None = the first."""
-        if number is None:
-            return 0
-        picks = [i for i, r in enumerate(self.rounds) if r.index == number - 1]
-        if not picks:
-            have = sorted({r.index + 1 for r in self.rounds})
-            raise InputError("--round", f"{self.source} has no round {number} to replay "
-                                        f"(rounds there: {', '.join(map(str, have)) or 'none'})")
-        ended = [i for i in picks if self.rounds[i].ended]
-        return (ended or picks)[-1]
-
-    def replay(self, position: int = 0, live: bool = False) -> RoundReplay:
-        """A RoundReplay of rounds[position], at its start."""
-        return RoundReplay(self.rounds[position], self.env, self.layout.cols, self.n_cards, live=live)
-
-
-def load_replay(path: str | Path) -> SessionReplay:
-    """Read a record or a journal for replay; InputError (one line) if it cannot be replayed."""
-    from core.study.session import load_session, read_journal
-
-    path = Path(path)
-    notes: list[str] = []
-    if path.suffix == ".jsonl":
-        lines, torn = read_journal(path)
-        head, rounds = journal_rounds(lines, path)
-        if torn:
-            notes.append(f"the journal's last line was cut short ({torn} bytes) and is left out")
-        meta, from_journal = head, True
-    else:
-        if path.is_dir():
-            raise InputError(path, "is a folder; give a session's record (P07.json) or journal (P07.jsonl)")
-        data = load_session(path)
-        rounds = record_rounds(data)
-        meta, from_journal = data, False
-    if not rounds:
-        raise InputError(path, "no round was played in this session: nothing to replay")
-    config = meta.get("config") if isinstance(meta.get("config"), dict) else {}
-    layout = log_layout(meta, path)
-    policy_info = meta.get("policy") if isinstance(meta.get("policy"), dict) else {}
-    env, env_source = log_env(layout, config, policy_info, rounds)
-    order = meta.get("condition_order")
-    return SessionReplay(
-        source=str(path),
-        participant=str(meta.get("participant") or path.stem),
-        pilot=bool(meta.get("pilot")),
-        complete=bool(meta.get("complete")),
-        config=config,
-        layout=layout,
-        env=env,
-        env_source=env_source,
-        policy_info=policy_info,
-        condition_order=tuple(map(str, order)) if isinstance(order, list) else (),
-        rounds=tuple(rounds),
-        from_journal=from_journal,
-        notes=tuple(notes),
-    )
-
-
-def _duration(events: Sequence[dict], fallback: Any) -> float:
-    for e in events[:4]:
-        if isinstance(e, dict) and e.get("type") == "round_start" and _is_num(e.get("duration_s")):
-            return float(e["duration_s"])
-    return float(fallback) if _is_num(fallback) and fallback >= 0 else 0.0
-
-
-def record_rounds(data: dict) -> list[RoundTimeline]:
-    """The rounds of a (validated) session record: every one of them ended."""
-    out = []
-    for r in data["rounds"]:
-        events = r["events"]
-        counts = {k: r[k] for k in (*COUNT_KEYS, "response_latency_s")}
-        out.append(RoundTimeline(index=int(r["index"]), condition=str(r["condition"]), controller=r["controller"],
-                                 duration_s=_duration(events, r.get("duration_s")), events=tuple(events),
-                                 status="ended", record=counts))
-    return out
-
-
-def make_timeline(current: dict, status: str, record: dict | None = None, note: str = "",
-                  round_s: Any = None) -> RoundTimeline:
-    """A timeline from a round read off a journal: `current` has index, condition, controller, events and
-    attempt; `record` is its round_end's counters; `round_s` the config's length (if no event says)."""
-    events = current["events"]
-    duration = record.get("duration_s") if record and _is_num(record.get("duration_s")) else round_s
-    counts = None if record is None else {k: record.get(k) for k in (*COUNT_KEYS, "response_latency_s")}
-    return RoundTimeline(index=current["index"], condition=current["condition"], controller=current["controller"],
-                         duration_s=_duration(events, duration), events=tuple(events), status=status, record=counts,
-                         attempt=current.get("attempt", 1), note=note)
-
-
-def journal_rounds(lines: Sequence[dict], source: str | Path) -> tuple[dict, list[RoundTimeline]]:
-    """(header, every attempt at a round in journal order): ended, aborted, or cut short at the end."""
-    from core.study.follow import LiveJournal
-
-    if not lines or lines[0].get("kind") != "header":
-        raise InputError(source, "journal does not start with a session header", 1)
-    journal = LiveJournal()
-    journal.feed(lines)
-    current = journal.current_timeline()
-    if current is not None:  # a file read once: what was in progress when it was written stopped there
-        current = replace(current, status="cut short")
-    return dict(lines[0]), journal.attempts + ([current] if current is not None else [])
-
-
-def log_layout(meta: dict, source: str | Path) -> Layout:
-    """The maze of a log: the shipped layout its config names when it is the same maze (so its policy
-    hash matches), else the maze as logged."""
-    lay = meta.get("layout")
-    if not isinstance(lay, dict):
-        raise InputError(source, "layout: missing")
-    config = meta.get("config") if isinstance(meta.get("config"), dict) else {}
-    name = config.get("layout")
-    if isinstance(name, str) and name.strip():
-        try:
-            named = load_named_layout(name)
-        except (InputError, OSError):
-            named = None
-        if named is not None and named.map_text == lay.get("map") and \
-                named.to_dict()["start_heading"] == lay.get("start_heading"):
-            return named
-    return layout_from_dict({k: lay[k] for k in ("name", "map", "start_heading") if k in lay}, source)
-
-
-def log_env(layout: Layout, config: dict, policy_info: dict, rounds: Sequence[RoundTimeline]) -> tuple[EnvSpec, str]:
-    """Goal and trap of a log without its policy: the environment of the layout and seed, checked against
-    where the events found the ball and the trap (those win if they disagree)."""
-    seed = policy_info.get("seed")
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        seed = config.get("seed")
-    env, source = None, ""
-    if isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0:
-        try:
-            env, _ = env_for_seed(layout, seed)
-            source = f"the layout and seed {seed}"
-        except (InputError, RuntimeError):
-            env = None
-    goals, traps = set(), set()
-    for r in rounds:
-        for e in r.events:
-            if e.get("type") in ("target_found", "trap") and isinstance(e.get("state"), int):
-                row, col, _ = pose_of(e["state"], layout.cols)
-                (goals if e["type"] == "target_found" else traps).add((row, col))
-    if env is not None and goals <= {env.goal} and traps <= {env.trap}:
-        return env, source
-    goal = next(iter(goals)) if len(goals) == 1 else (env.goal if env else layout.goal or layout.start)
-    trap = next(iter(traps)) if len(traps) == 1 else (env.trap if env else layout.trap)
-    return EnvSpec(goal=tuple(goal), trap=None if trap is None else tuple(trap)), "the round events"
-
-
-# ---- the policy, for the confidence maps -------------------------------------------------
-
-def replay_policy(session: SessionReplay, progress: Callable[[int, int], None] | None = None,
-                  cache: Path | None = None) -> tuple[Any, str]:
-    """(the study's policy rebuilt from the log's config, "") or (None, why not).
-
-    The policy counts only if its hash is the one the log names: then the
-    maps shown are the ones the participant saw.
-    """
-    from core.study.config import study_config_from_dict
-    from core.study.policy import study_policy
-
-    logged = session.policy_info.get("sha256")
-    try:
-        cfg = study_config_from_dict(session.config, session.source)
-        policy = study_policy(cfg, progress=progress, cache=cache, source=session.source, layout=session.layout)
-    except InputError as exc:
-        return None, f"the policy cannot be rebuilt ({exc.message})"
-    if not logged:
-        return None, "the log names no policy hash"
-    if policy.sha256 != logged:
-        return None, (f"the policy rebuilt from the log's config differs from the one the session ran "
-                      f"({policy.sha256[:12]} vs {str(logged)[:12]})")
-    return policy, ""
-
-
 def compare_counts(replayed: dict, recorded: dict | None) -> list[str]:
     """Counters where a replay's end differs from the record (empty: they agree)."""
     if recorded is None:
@@ -824,6 +598,7 @@ def compare_counts(replayed: dict, recorded: dict | None) -> list[str]:
         if not same:
             out.append(f"{key}: replayed {json.dumps(a)}, recorded {json.dumps(b)}")
     return out
+
 
 
 def describe_event(e: dict | None) -> str:

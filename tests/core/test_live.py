@@ -11,7 +11,8 @@ import pytest
 from core.analysis.live import FolderWatch
 from core.errors import InputError
 from core.study.lock import holder
-from core.study.replay import COUNT_KEYS, load_replay
+from core.study.replay import COUNT_KEYS
+from core.study.replay_log import load_replay
 
 from study_logs import age, hold_lock, write_session
 

@@ -14,7 +14,8 @@ from core.study.cards import CardGame
 from core.study.config import StudyConfig
 from core.study.controllers import make_controller
 from core.study.replay import (CHECKPOINT_EVERY, COUNT_KEYS, RoundReplay, RoundTimeline, compare_counts,
-                               describe_event, load_replay, order_events, replay_policy)
+                               describe_event, order_events)
+from core.study.replay_log import load_replay, replay_policy
 from core.study.round import RoundConfig, RoundEngine
 from core.study.session import SessionLog
 from core.sim.world import pose_of

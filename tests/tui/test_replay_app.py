@@ -8,7 +8,8 @@ import pytest
 
 from core.analysis import pilot as pilot_run
 from core.study.config import StudyConfig
-from core.study.replay import COUNT_KEYS, load_replay, replay_policy
+from core.study.replay import COUNT_KEYS
+from core.study.replay_log import load_replay, replay_policy
 from tui.cli import main
 from tui.replay_app import SEEK_S, SPEEDS, ReplayApp
 

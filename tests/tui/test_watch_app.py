@@ -11,7 +11,7 @@ import pytest
 from core.analysis import pilot as pilot_run
 from core.study.config import StudyConfig
 from core.study.lock import holder
-from core.study.replay import journal_rounds
+from core.study.replay_log import journal_rounds
 from core.study.session import read_journal
 from tui.cli import main
 from tui.watch_app import WatchApp

@@ -41,7 +41,7 @@ def run(args) -> int:
     from dataclasses import replace
 
     from core.errors import InputError
-    from core.study.replay import load_replay
+    from core.study.replay_log import load_replay
 
     if not (math.isfinite(args.speed) and SPEED_RANGE[0] <= args.speed <= SPEED_RANGE[1]):
         raise InputError("--speed", f"must be in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {args.speed:g}")
@@ -57,7 +57,7 @@ def run(args) -> int:
     check_theme(args.theme)
     policy, note = None, "--no-heatmap"
     if not args.no_heatmap:
-        from core.study.replay import replay_policy
+        from core.study.replay_log import replay_policy
 
         with progress_bar("policy of the session (cached after the first run)") as progress:
             policy, note = replay_policy(session, progress=progress)
