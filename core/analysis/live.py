@@ -30,7 +30,6 @@ import math
 import os
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
@@ -100,8 +99,6 @@ class LiveSession:
         self.holder: str | None = None
         self.mtime: float | None = None
         self.missing = False
-        self.generation = 0
-        """Goes up whenever the round shown is replaced (a new round, a reset file)."""
         self._env = None
         self._layout = None
 
@@ -114,18 +111,18 @@ class LiveSession:
         if poll.reset:
             self.journal = LiveJournal()
             self.replay, self.live_round, self._env, self._layout = None, False, None, None
-            self.generation += 1
         if not poll.entries:
             return poll.reset
         changes = self.journal.round_changes
         added = self.journal.feed(poll.entries)
-        if changes != self.journal.round_changes or self.replay is None:
+        changed = changes != self.journal.round_changes
+        if changed or self.replay is None:
             self._show_latest()
         elif added and self.live_round:
             self.replay.extend(added)
             self.replay.goto(self.replay.count)
-        if added:
-            self.seen_at = self.wall()
+        if added or changed:
+            self.seen_at = self.wall()  # the clock runs on from the last event (or the round's start) as read now
         return True
 
     def _show_latest(self) -> None:
@@ -150,7 +147,6 @@ class LiveSession:
             self.replay.load(timeline, live=live)
         self.replay.goto(self.replay.count)
         self.live_round = live
-        self.generation += 1
 
     @property
     def layout(self):
@@ -316,6 +312,3 @@ def last_write_text(seconds: float | None) -> str:
         return f"{int(seconds // 60)} min ago"
     return f"{seconds / 3600:.1f} h ago"
 
-
-def utc(epoch: float) -> str:
-    return datetime.fromtimestamp(epoch, timezone.utc).isoformat(timespec="seconds")

@@ -475,7 +475,9 @@ class RoundReplay:
     @property
     def ended(self) -> bool:
         """The round's end is in the log (applied or not)."""
-        return bool(self.events) and self.events[-1].get("type") == "round_end" or self.timeline.ended
+        if self.timeline.ended:
+            return True
+        return bool(self.events) and self.events[-1].get("type") == "round_end"
 
     @property
     def at_end(self) -> bool:
