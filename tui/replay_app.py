@@ -80,6 +80,7 @@ class ReplayApp(ThemedApp, App[int]):
         start: int = 0,
         speed: float = 1.0,
         policy: Any = None,
+        policies: list[Any] | None = None,
         policy_note: str = "",
         play: bool = True,
         wall: Callable[[], float] = time.monotonic,
@@ -94,7 +95,8 @@ class ReplayApp(ThemedApp, App[int]):
         """Which of `session.rounds` plays."""
         self.speed = float(speed)
         """Round seconds per wall-clock second."""
-        self.policy = policy
+        self.policies = list(policies) if policies is not None else [policy] * len(session.rounds)
+        """The policy of each round (None: shown without confidence maps)."""
         self.policy_note = policy_note
         """Why no confidence maps are shown ("" when they are)."""
         self.playing = bool(play)
@@ -108,19 +110,27 @@ class ReplayApp(ThemedApp, App[int]):
         self.sub_title = self._sub_title()
 
     # -- composition ---------------------------------------------------------
+    @property
+    def policy(self) -> Any:
+        """The policy of the round playing (its confidence maps), or None."""
+        return self.policies[self.position]
+
     def compose(self) -> ComposeResult:
         yield Header()
         with Container(id="main"):
-            policy = self.policy if self.policy is not None else LayoutOnly(self.session.layout)
-            self.view = SupervisionView(
-                self.replay, policy, self.replay.cards, self.clock,
-                metric=str(self.session.config.get("metric", "hucb")),
-                fraction=float(self.session.config.get("handover_fraction", 0.15) or 0.15),
-                mono=self.mono, show_heatmap=self.policy is not None, readonly=True, id="supervision",
-            )
+            self.view = self._make_view()
             yield self.view
         yield Static("", id="event-line", markup=False)
         yield Footer()
+
+    def _make_view(self) -> SupervisionView:
+        policy = self.policy if self.policy is not None else LayoutOnly(self.session.layout)
+        return SupervisionView(
+            self.replay, policy, self.replay.cards, self.clock,
+            metric=str(self.session.config.get("metric", "hucb")),
+            fraction=float(self.session.config.get("handover_fraction", 0.15) or 0.15),
+            mono=self.mono, show_heatmap=self.policy is not None, readonly=True, id="supervision",
+        )
 
     def on_mount(self) -> None:
         self._show()
@@ -231,12 +241,18 @@ class ReplayApp(ThemedApp, App[int]):
             self._anchor()
         self._show()
 
-    def action_round(self, direction: int) -> None:
+    async def action_round(self, direction: int) -> None:
         target = self.position + int(direction)
         if not 0 <= target < len(self.session.rounds):
             return
+        before = self.policy
         self.position = target
         self.replay.load(self.session.rounds[target])
+        if self.policy is not before and self.view is not None:
+            # Another policy (learned between rounds), or none: the maps are built for one policy.
+            await self.view.remove()
+            self.view = self._make_view()
+            await self.query_one("#main", Container).mount(self.view)
         self._move_to(0.0)
         self._anchor()
         self.sub_title = self._sub_title()

@@ -195,8 +195,10 @@ class LiveJournal:
                 attempt = 1 + sum(a.index == index for a in self.attempts)
                 controller = entry.get("controller") if isinstance(entry.get("controller"), dict) else {}
                 self.round_changes += 1
+                sha = entry.get("policy_sha256")
                 self.current = {"index": index, "condition": str(entry.get("condition")), "controller": controller,
-                                "events": [], "attempt": attempt, "started_at": entry.get("at")}
+                                "events": [], "attempt": attempt, "started_at": entry.get("at"),
+                                "policy_sha256": sha if isinstance(sha, str) else None}
             elif kind == "event":
                 if self.current is not None and entry.get("round") == self.current["index"] \
                         and isinstance(entry.get("event"), dict):

@@ -105,6 +105,9 @@ class RoundTimeline:
     """1 for the first attempt at this round index, 2 after a resume replayed it, ..."""
     note: str = ""
     """Why an aborted round stopped, as logged."""
+    policy_sha256: str | None = None
+    """The policy this round ran, when the log says it per round (a study that learns between rounds); None:
+    the session's policy."""
 
     @property
     def ended(self) -> bool:

@@ -141,9 +141,10 @@ def record_rounds(data: dict) -> list[RoundTimeline]:
     for r in data["rounds"]:
         events = r["events"]
         counts = {k: r[k] for k in (*COUNT_KEYS, "response_latency_s")}
+        sha = r.get("policy_sha256")
         out.append(RoundTimeline(index=int(r["index"]), condition=str(r["condition"]), controller=r["controller"],
                                  duration_s=_duration(events, r.get("duration_s")), events=tuple(events),
-                                 status="ended", record=counts))
+                                 status="ended", record=counts, policy_sha256=sha if isinstance(sha, str) else None))
     return out
 
 
@@ -156,7 +157,7 @@ def make_timeline(current: dict, status: str, record: dict | None = None, note: 
     counts = None if record is None else {k: record.get(k) for k in (*COUNT_KEYS, "response_latency_s")}
     return RoundTimeline(index=current["index"], condition=current["condition"], controller=current["controller"],
                          duration_s=_duration(events, duration), events=tuple(events), status=status, record=counts,
-                         attempt=current.get("attempt", 1), note=note)
+                         attempt=current.get("attempt", 1), note=note, policy_sha256=current.get("policy_sha256"))
 
 
 def journal_rounds(lines: Sequence[dict], source: str | Path) -> tuple[dict, list[RoundTimeline]]:
@@ -242,3 +243,52 @@ def replay_policy(session: SessionReplay, progress: Callable[[int, int], None] |
         return None, (f"the policy rebuilt from the log's config differs from the one the session ran "
                       f"({policy.sha256[:12]} vs {str(logged)[:12]})")
     return policy, ""
+
+
+def round_policies_for_replay(session: SessionReplay, policy: Any,
+                              progress: Callable[[int, int], None] | None = None) -> tuple[list[Any], list[str]]:
+    """(the policy of each of `session.rounds`, or None where it cannot be shown; notes on those).
+
+    `policy` is the session's policy (`replay_policy`). Without learning
+    between rounds every round ran it. With it, round k ran the policy
+    learned from the rounds before it (`core.study.learning.round_policies`,
+    from the events of the rounds that ended), checked against the hash the
+    round logged; a round whose policy cannot be rebuilt is shown without
+    confidence maps.
+    """
+    from core.study.config import study_config_from_dict
+    from core.study.learning import learning_on, round_policies
+
+    rounds = session.rounds
+    if policy is None:
+        return [None] * len(rounds), []
+    cfg = study_config_from_dict(session.config, session.source)
+    notes: list[str] = []
+    if not learning_on(cfg):
+        out = []
+        for r in rounds:
+            ok = r.policy_sha256 in (None, policy.sha256)
+            out.append(policy if ok else None)
+            if not ok:
+                notes.append(f"{r.label} ran policy {r.policy_sha256[:12]}, not the session's")
+        return out, notes
+    ended = {r.index: r for r in rounds if r.ended}  # the last ending of each round: what the study learned from
+    upto = 0
+    while upto + 1 <= max(r.index for r in rounds) and upto in ended:
+        upto += 1
+    # Hashes are compared below, round by round: one round that does not match keeps the others' maps.
+    logged = [{"index": r.index, "events": list(r.events)} for r in ended.values() if r.index <= upto]
+    try:
+        chain = {run.index: run.policy for run in round_policies(policy, cfg, logged, upto, session.source, progress)}
+    except InputError as exc:
+        return [None] * len(rounds), [f"the round policies cannot be rebuilt ({exc.message})"]
+    out = []
+    for r in rounds:
+        run = chain.get(r.index)
+        if run is None:
+            notes.append(f"{r.label}: the rounds it learned from did not end")
+        elif r.policy_sha256 is not None and r.policy_sha256 != run.sha256:
+            notes.append(f"{r.label} ran policy {r.policy_sha256[:12]}, the rebuild gives {run.sha256[:12]}")
+            run = None
+        out.append(run)
+    return out, notes

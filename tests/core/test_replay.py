@@ -273,3 +273,26 @@ def test_every_event_type_has_words():
     for kind in types.split():
         assert describe_event({"type": kind, "t": 0.0, "index": 0, "cards": [0, 1]}) != kind
     assert "round_start" in round_doc
+
+
+def test_a_study_that_learns_between_rounds_replays_each_round_with_the_policy_it_ran(trained, tmp_path):
+    from dataclasses import replace as copy_with
+
+    from core.study.replay_log import round_policies_for_replay
+
+    cfg = StudyConfig(round_s=30.0, episodes=800, seed=3, learn_between_rounds="margin")
+    pilot.run_pilot(1, trained(seed=3, episodes=800), cfg, seed=14, sessions_dir=tmp_path)  # its round 1 has labels
+    record = json.loads((tmp_path / "SIM01.json").read_text())
+    logged = [r["policy_sha256"] for r in record["rounds"]]
+    assert logged[0] != logged[1] and record["rounds"][1]["learned"]["labels"] > 0  # round 2 ran a learned policy
+    for name in ("SIM01.json", "SIM01.jsonl"):
+        session = load_replay(tmp_path / name)
+        assert [r.policy_sha256 for r in session.rounds] == logged
+        base, why = replay_policy(session)
+        policies, notes = round_policies_for_replay(session, base)
+        assert [p.sha256 for p in policies] == logged and notes == []
+    # A round whose logged hash the rebuild does not give is shown without maps, and said.
+    bad = copy_with(session, rounds=(session.rounds[0], copy_with(session.rounds[1], policy_sha256="f" * 64)))
+    policies, notes = round_policies_for_replay(bad, base)
+    assert policies[0].sha256 == logged[0] and policies[1] is None
+    assert notes == [f"round 2 (human) ran policy {'f' * 12}, the rebuild gives {logged[1][:12]}"]

@@ -205,3 +205,27 @@ async def test_text_from_the_log_is_shown_as_text(pilot_dir, tmp_path, capsys):
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause()
         assert "\x1b" not in app.sub_title and "\\x1b" in app.sub_title
+
+
+async def test_each_round_shows_the_maps_of_the_policy_it_ran(policy, tmp_path):
+    """A study that learns between rounds: round 2 ran another policy, and its replay shows that one's maps."""
+    from core.study.replay_log import round_policies_for_replay
+
+    cfg = StudyConfig(round_s=20.0, episodes=60, seed=3, learn_between_rounds="margin")
+    pilot_run.run_pilot(1, policy, cfg, seed=1, sessions_dir=tmp_path)  # its round 1 has human actions to learn from
+    session = load_replay(tmp_path / "SIM01.json")
+    base, _ = replay_policy(session)
+    policies, notes = round_policies_for_replay(session, base)
+    assert notes == [] and policies[0].sha256 != policies[1].sha256
+    app = ReplayApp(session, policies=policies, wall=Wall(), autotick=False, play=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        assert app.view.policy is policies[0] and app.view.heatmap is not None
+        await pilot.press("right_square_bracket")
+        await pilot.pause()
+        assert app.view.policy is policies[1] and app.view.heatmap is not None and app.view.engine is app.replay
+        assert [r.policy_sha256 for r in session.rounds] == [p.sha256 for p in policies]
+        at_start = app.replay.position  # the events at 0 s (round start, spawn)
+        await pilot.press("n")  # the keys still reach the new view's round
+        assert app.replay.position == at_start + 1
+        assert app.view.status.info.elapsed_s == app.replay.times[at_start]

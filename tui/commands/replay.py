@@ -42,6 +42,7 @@ def run(args) -> int:
 
     from core.errors import InputError
     from core.study.replay_log import load_replay
+    from tui.safe import plain
 
     if not (math.isfinite(args.speed) and SPEED_RANGE[0] <= args.speed <= SPEED_RANGE[1]):
         raise InputError("--speed", f"must be in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {args.speed:g}")
@@ -55,25 +56,27 @@ def run(args) -> int:
     from ._common import check_theme, progress_bar
 
     check_theme(args.theme)
-    policy, note = None, "--no-heatmap"
+    policy, note, policies, notes = None, "--no-heatmap", None, []
     if not args.no_heatmap:
-        from core.study.replay_log import replay_policy
+        from core.study.replay_log import replay_policy, round_policies_for_replay
 
         with progress_bar("policy of the session (cached after the first run)") as progress:
             policy, note = replay_policy(session, progress=progress)
+            policies, notes = round_policies_for_replay(session, policy, progress=progress)
         if policy is not None:
             session = replace(session, env=policy.env, env_source="the policy")
     if args.no_color:
         os.environ["NO_COLOR"] = "1"
     from tui.replay_app import ReplayApp
 
-    app = ReplayApp(session, start=start, speed=args.speed, policy=policy, policy_note=note if policy is None else "",
+    why = note if policy is None else "; ".join(notes)
+    app = ReplayApp(session, start=start, speed=args.speed, policies=policies, policy_note=why,
                     play=not args.paused, mono=args.no_color, theme=args.theme)
     app.run()
     for line in session.notes:
-        print(f"handover: note: {args.log}: {line}", file=sys.stderr)
-    if policy is None and not args.no_heatmap:
-        print(f"handover: note: replayed without confidence maps: {note}", file=sys.stderr)
+        print(f"handover: note: {plain(args.log)}: {line}", file=sys.stderr)
+    if why and not args.no_heatmap:
+        print(f"handover: note: without confidence maps: {why}", file=sys.stderr)
     return int(app.return_code or 0)
 
 
