@@ -32,6 +32,7 @@ from core.errors import excerpt
 from core.study.replay import RoundReplay, describe_event
 from core.study.replay_log import SessionReplay
 
+from .app_signals import SignalExit
 from .themes import ThemedApp
 from .widgets.status import clock_text
 from .widgets.supervision import WIDGETS_TCSS, SupervisionView
@@ -56,7 +57,7 @@ def speed_text(speed: float) -> str:
     return f"{speed:g}x"
 
 
-class ReplayApp(ThemedApp, App[int]):
+class ReplayApp(SignalExit, ThemedApp, App[int]):
     """One session's rounds, played back."""
 
     CSS_PATH = [WIDGETS_TCSS, "replay.tcss"]
@@ -133,6 +134,7 @@ class ReplayApp(ThemedApp, App[int]):
         )
 
     def on_mount(self) -> None:
+        self.hook_signals()
         self._show()
         if self.policy_note:
             self.notify(f"No confidence maps: {self.policy_note}.", title="replay", timeout=8)
@@ -140,6 +142,9 @@ class ReplayApp(ThemedApp, App[int]):
             self.notify(note, title="replay", timeout=8)
         if self.autotick:
             self.set_interval(1.0 / TICK_HZ, self.tick)
+
+    def on_unmount(self) -> None:
+        self.unhook_signals()
 
     # -- the replay clock ---------------------------------------------------------
     def clock(self) -> float:

@@ -30,6 +30,7 @@ from core.errors import excerpt
 from core.study.replay import describe_event
 
 from .replay_app import LayoutOnly
+from .app_signals import SignalExit
 from .themes import ThemedApp
 from .widgets.status import clock_text
 from .widgets.supervision import WIDGETS_TCSS, SupervisionView
@@ -66,7 +67,7 @@ def status_words(row: LiveRow) -> str:
     return row.status
 
 
-class WatchApp(ThemedApp, App[int]):
+class WatchApp(SignalExit, ThemedApp, App[int]):
     """The live experimenter's view of a sessions folder."""
 
     CSS_PATH = [WIDGETS_TCSS, "replay.tcss"]
@@ -114,10 +115,14 @@ class WatchApp(ThemedApp, App[int]):
         yield Footer()
 
     async def on_mount(self) -> None:
+        self.hook_signals()
         self.query_one("#sessions", DataTable).focus()
         await self.poll()
         if self.autopoll:
             self.set_interval(self.interval, self.poll)
+
+    def on_unmount(self) -> None:
+        self.unhook_signals()
 
     # -- polling --------------------------------------------------------------------
     async def poll(self) -> None:
