@@ -108,6 +108,35 @@ class TrainedTables:
         )
 
 
+class TableBuffer:
+    """Training tables for up to `capacity` environments, reused batch after batch.
+
+    Fresh memory is not free: the first touch of every page is a page fault,
+    and a large maze's tables are hundreds of MiB per batch (on the machine
+    this was written on, touching a fresh 256 MiB once took 2.8 s against
+    0.04 s to zero it again). A buffer is zeroed in place for each batch
+    instead, which gives the same tables.
+    """
+
+    def __init__(self, capacity: int, n_states: int, n_hist: int):
+        self.tables = TrainedTables.zeros(capacity, n_states, n_hist)
+        self.last_ep = np.full((capacity, n_states), -1, dtype=np.int64)
+
+    def fits(self, n_envs: int, n_states: int, n_hist: int) -> bool:
+        t = self.tables
+        return n_envs <= t.n_envs and t.q.shape[1] == n_states and t.hist.shape[-1] == n_hist
+
+    def take(self, n_envs: int) -> tuple[TrainedTables, np.ndarray]:
+        """Zeroed tables (and last-episode marks of -1) for n_envs environments: views into the buffer."""
+        t = self.tables
+        views = TrainedTables(*(a[:n_envs] for a in (t.q, t.visits, t.w_n, t.w_mean, t.w_m2, t.hist, t.hist_n)), 0)
+        for a in (views.q, views.visits, views.w_n, views.w_mean, views.w_m2, views.hist, views.hist_n):
+            a[...] = 0
+        last_ep = self.last_ep[:n_envs]
+        last_ep[...] = -1
+        return views, last_ep
+
+
 def table_bytes(world: World, settings: Settings, n_envs: int) -> int:
     """Memory the training tables of n_envs environments need."""
     per_pair = 8 * (settings.hucb.history + 5)
@@ -133,12 +162,14 @@ def check_table_memory(world: World, settings: Settings, n_envs: int = 1) -> Non
         )
 
 
-def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
+def _train_env(next_state, slip_next, slip, cell_of, goal, trap, starts, fixed_start, ep0, ep1, max_steps,
                alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
     """Episodes [ep0, ep1) of one environment; returns the steps taken.
 
     Written as a plain per-step loop: numba compiles it, and interpreted it is
-    the reference implementation.
+    the reference implementation. A forward move slips (`core.sim.world`)
+    only when slip > 0, and only then draws: slip 0 is the deterministic
+    world draw for draw.
     """
     n_hist = hist.shape[2]
     n_starts = starts.shape[0]
@@ -176,6 +207,12 @@ def _train_env(next_state, cell_of, goal, trap, starts, fixed_start, ep0, ep1, m
                                 break
                             pick -= 1
             s2 = next_state[s, a]
+            if slip > 0.0 and a == 2:
+                u = rng.random()
+                if u < 0.5 * slip:
+                    s2 = slip_next[s, 0]
+                elif u < slip:
+                    s2 = slip_next[s, 1]
             c2 = cell_of[s2]
             done = True
             if c2 == goal:
@@ -247,19 +284,28 @@ def train_batch(
     progress: Progress | None = None,
     workers: int | None = None,
     kernel: Callable | None = None,
+    buffer: TableBuffer | None = None,
 ) -> TrainedTables:
     """Train every environment for settings.train.episodes episodes.
 
     kernel defaults to the compiled one; pass ``_train_env`` for the
-    interpreted reference (same draws, same tables, much slower).
+    interpreted reference (same draws, same tables, much slower). buffer:
+    memory to train in (the result is a view into it, valid until the
+    buffer's next use).
     """
     cfg = settings.train
+    if not isinstance(cfg.episodes, int):
+        raise TypeError("train.episodes must be resolved (core.sim.budget.resolve_budget) before training")
+    slip = float(settings.world.slip)
     kernel = kernel or compiled_kernel()
     E, S = len(envs), world.n_states
     check_table_memory(world, settings, 1)
     check_table_memory(world, settings, E)
-    tables = TrainedTables.zeros(E, S, settings.hucb.history)
-    last_ep = np.full((E, S), -1, dtype=np.int64)
+    if buffer is not None and buffer.fits(E, S, settings.hucb.history):
+        tables, last_ep = buffer.take(E)
+    else:
+        tables = TrainedTables.zeros(E, S, settings.hucb.history)
+        last_ep = np.full((E, S), -1, dtype=np.int64)
     goal, trap, starts, fixed = _env_inputs(world, envs, settings)
     streams = env_streams(rng, E)
     steps = np.zeros(E, dtype=np.int64)
@@ -273,7 +319,7 @@ def train_batch(
                 return  # the caller gave up (an error, Ctrl+C, a closed terminal): no orphan work
             ep1 = min(ep0 + _EPISODE_CHUNK, cfg.episodes)
             steps[i] += kernel(
-                world.next_state, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
+                world.next_state, world.slip_next, slip, world.cell_of, goal[i], trap[i], starts[i], fixed, ep0, ep1,
                 cfg.max_steps, cfg.alpha, cfg.gamma, cfg.epsilon, streams[i],
                 tables.q[i], tables.visits[i], last_ep[i], tables.w_n[i], tables.w_mean[i],
                 tables.w_m2[i], tables.hist[i], tables.hist_n[i],
@@ -306,8 +352,8 @@ def train_batch(
     return tables
 
 
-def _continue_env(next_state, cell_of, goal, trap, starts, episodes, budget, max_steps, alpha, gamma, epsilon,
-                  rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
+def _continue_env(next_state, slip_next, slip, cell_of, goal, trap, starts, episodes, budget, max_steps, alpha, gamma,
+                  epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n):
     """More training of one environment: `episodes` episodes, or with budget > 0 exactly `budget` steps.
 
     Under a step budget every episode is capped at the steps that remain, so
@@ -315,13 +361,14 @@ def _continue_env(next_state, cell_of, goal, trap, starts, episodes, budget, max
     caller of the kernel besides `train_batch`; compiled like it.
     """
     if budget <= 0:
-        return _kernel_for_continue(next_state, cell_of, goal, trap, starts, -1, 0, episodes, max_steps,
-                                    alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n)
+        return _kernel_for_continue(next_state, slip_next, slip, cell_of, goal, trap, starts, -1, 0, episodes,
+                                    max_steps, alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2,
+                                    hist, hist_n)
     steps = 0
     ep = 0
     while steps < budget:
         cap = min(max_steps, budget - steps)
-        steps += _kernel_for_continue(next_state, cell_of, goal, trap, starts, -1, ep, ep + 1, cap,
+        steps += _kernel_for_continue(next_state, slip_next, slip, cell_of, goal, trap, starts, -1, ep, ep + 1, cap,
                                       alpha, gamma, epsilon, rng, q, visits, last_ep, w_n, w_mean, w_m2, hist, hist_n)
         ep += 1
     return steps
@@ -394,7 +441,8 @@ def continue_training(
                   else np.asarray(starts[i], dtype=np.int64))
             last_ep.fill(-1)
             took[i] = fn(
-                world.next_state, world.cell_of, goal[i], trap[i], st.astype(np.int64),
+                world.next_state, world.slip_next, float(settings.world.slip), world.cell_of, goal[i], trap[i],
+                st.astype(np.int64),
                 0 if budget_mode else int(count[i]), int(count[i]) if budget_mode else 0, cfg.max_steps,
                 cfg.alpha, cfg.gamma, cfg.epsilon, rngs[i],
                 tables.q[i], tables.visits[i], last_ep, tables.w_n[i], tables.w_mean[i],

@@ -244,7 +244,8 @@ def test_compiled_continue_equals_the_interpreted_loop():
     for fn in (compiled_continue(), _continue_env):
         t = tables.copy()
         last = np.full(world.n_states, -1, np.int64)
-        n = fn(world.next_state, world.cell_of, goal, trap, starts, 0, 2500, st.train.max_steps, st.train.alpha,
+        n = fn(world.next_state, world.slip_next, 0.0, world.cell_of, goal, trap, starts, 0, 2500, st.train.max_steps,
+               st.train.alpha,
                st.train.gamma, st.train.epsilon, np.random.default_rng(5), t.q[0], t.visits[0], last, t.w_n[0],
                t.w_mean[0], t.w_m2[0], t.hist[0], t.hist_n[0])
         out.append((n, t))

@@ -41,7 +41,7 @@ def run(args) -> int:
 
     print(f"{plain(out)}: layout {plain(layout.name)} ({layout.rows}x{layout.cols}, start {layout.start} "
           f"{HEADINGS[layout.start_heading]}), goal {policy.env.goal}, trap {policy.env.trap}, seed {args.seed}, "
-          f"{settings.train.episodes} episodes")
+          f"{policy.settings.train.episodes} episodes")
     print(f"accuracy {100 * policy.accuracy:.1f}% of {int(policy.evaluable.sum())} evaluable states; "
           f"HUCB flags {int(flagged.sum())} states at fraction {settings.handover.fraction}; sha256 {policy.sha256[:16]}")
     return 0
