@@ -176,6 +176,7 @@ def push_signal_hook(hook) -> None:
     own loop instead (the hook schedules that with ``call_soon_threadsafe``).
     """
     _HOOKS.append(hook)
+    _watch_terminal()
 
 
 def pop_signal_hook(hook) -> None:
@@ -184,8 +185,95 @@ def pop_signal_hook(hook) -> None:
         _HOOKS.remove(hook)
 
 
+HANGUP_GRACE_S = 5.0
+"""After SIGHUP or SIGTERM, how long a command may take to end by itself before it is stopped."""
+
+_GUARD: list = []
+"""The armed stop after a hang-up (at most one)."""
+
+# Leave the alternate screen, show the cursor, stop mouse reporting: what the app would have undone.
+_RESTORE = b"\x1b[?1049l\x1b[?25h\x1b[?1000l\x1b[?1002l\x1b[?1003l\x1b[?1006l"
+
+
+def _arm_hangup_guard(signum: int) -> None:
+    """Stop the process if it has not ended HANGUP_GRACE_S after SIGHUP or SIGTERM.
+
+    When a terminal goes away, Textual's output thread dies on the first
+    failed write and the app then blocks for ever queueing output for it,
+    inside its own event loop, so the exit the signal asked for never runs
+    (seen with `make demo` in a tmux server that was killed: the app stayed
+    at 90% CPU). Stopping is then safe: every journal line is already with
+    the OS, and a session ended this way resumes as after SIGKILL.
+    """
+    if _GUARD:
+        return
+    import threading
+
+    timer = threading.Timer(HANGUP_GRACE_S, _force_exit, args=(signum,))
+    timer.daemon = True
+    _GUARD.append(timer)
+    timer.start()
+
+
+def _force_exit(signum: int) -> None:
+    line = (f"handover: did not end within {HANGUP_GRACE_S:g} s of signal {signum}; stopped "
+            "(every event synced so far is kept; a study session resumes with --resume)\n").encode()
+    for fd, data in ((sys.__stdout__.fileno() if sys.__stdout__ else 1, _RESTORE), (2, line)):
+        try:
+            os.write(fd, data)
+        except (OSError, ValueError):
+            pass
+    os._exit(128 + signum)
+
+
+_WATCHER: list = []
+"""The thread watching the terminal for a hang-up while an app runs (at most one)."""
+
+
+def _watch_terminal() -> None:
+    """While an app runs, treat a terminal that went away as SIGHUP, even when no SIGHUP comes.
+
+    The kernel sends SIGHUP only to the terminal's session leader: under a
+    shell or `make` that is not us, and a killed tmux server or a dropped SSH
+    connection then leaves the app writing into a terminal that is gone.
+    The terminal's file reports POLLHUP from then on; a thread waits for it.
+    """
+    if _WATCHER and _WATCHER[0].is_alive():
+        return
+    out = sys.__stdout__
+    try:
+        fd = out.fileno() if out is not None else -1
+        if fd < 0 or not os.isatty(fd):
+            return
+    except (OSError, ValueError):
+        return
+    import select
+    import threading
+
+    def watch() -> None:
+        poller = select.poll()
+        poller.register(fd, 0)  # events 0: only POLLHUP, POLLERR and POLLNVAL are reported
+        while _HOOKS:
+            try:
+                ready = poller.poll(500)
+            except (OSError, ValueError):
+                return
+            if ready and _HOOKS:
+                try:
+                    _signal(signal.SIGHUP)
+                except KeyboardInterrupt:
+                    pass  # no app is left to tell; the guard still stops the process
+                return
+
+    thread = threading.Thread(target=watch, name="handover-terminal-watch", daemon=True)
+    _WATCHER[:] = [thread]
+    thread.start()
+
+
 def _signal(signum) -> None:
     _INTERRUPTED.append(signum)
+    if signum in (signal.SIGHUP, signal.SIGTERM):
+        _arm_hangup_guard(signum)
     if _HOOKS:
         try:
             _HOOKS[-1](signum)
