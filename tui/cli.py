@@ -156,7 +156,7 @@ def _run(args) -> int:
 
 
 _INTERRUPTED: list[int] = []
-"""Signals received (SIGINT, SIGHUP, SIGTERM); non-empty once the command was asked to stop."""
+"""Signals received (SIGINT, SIGHUP, SIGTERM); non-empty once one came and the command is to stop."""
 
 
 def interrupted() -> bool:

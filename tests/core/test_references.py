@@ -75,6 +75,25 @@ def test_no_file_points_to_an_outside_document():
     assert not hits, "point to a section of docs/method.md or say the thing directly:\n" + "\n".join(hits)
 
 
+PLAIN = re.compile(_spec_word + "|" + "[Ii]" + "ssue [0-9]|the " + "bri" + "ef|as " + "ask" + "ed")
+"""The plain search a reviewer runs (`git grep -E`), without word boundaries: a match inside a longer phrase counts too."""
+
+
+def test_the_plain_search_finds_nothing():
+    hits = []
+    for path in sorted(repository_files(ROOT)):
+        try:
+            data = path.read_bytes()
+        except (FileNotFoundError, IsADirectoryError):
+            continue
+        if b"\0" in data[:8192]:
+            continue
+        for number, line in enumerate(data.decode("utf-8", "replace").splitlines(), 1):
+            if PLAIN.search(line):
+                hits.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:120]}")
+    assert not hits, "reword (the plain search also matches inside words):\n" + "\n".join(hits)
+
+
 def test_the_scan_covers_the_repository():
     names = {p.relative_to(ROOT).as_posix() for p in repository_files(ROOT)}
     for expected in ("README.md", "docs/method.md", "core/sim/world.py", "tui/cli.py",
