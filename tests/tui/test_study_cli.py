@@ -166,3 +166,33 @@ def test_a_folder_named_like_a_shipped_layout_does_not_shadow_it(tmp_path, monke
     monkeypatch.chdir(tmp_path)
     (tmp_path / "default").mkdir()
     assert resolve_layout("default") == layouts_dir() / "default.yaml"
+
+
+@pytest.mark.parametrize("content", [b"not a zip at all", b"PK\x03\x04" + b"\0" * 64])
+def test_a_bad_policy_file_is_refused_before_the_app_starts(tmp_path, capsys, content):
+    (tmp_path / "bad.npz").write_bytes(content)
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text("round_s: 10\npolicy: bad.npz\n")
+    sessions = tmp_path / "s"
+    assert main(["study", "--participant", "P09", "--config", str(cfg), "--sessions-dir", str(sessions)]) == 2
+    out = capsys.readouterr()
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("handover: error: ") and "bad.npz" in lines[0], out.err
+    assert "\x1b[" not in out.out  # no screen was drawn
+    assert not sessions.exists()  # nothing was made
+
+
+def test_a_policy_file_is_loaded_before_the_app_and_handed_to_it(tmp_path, trained):
+    from core.sim.policyfile import save_policy
+
+    policy = trained(seed=3, episodes=60)
+    save_policy(policy, tmp_path / "mine.npz")
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text("round_s: 10\npolicy: mine.npz\n")
+    app = build_app(args("--participant", "P09", "--config", str(cfg), "--sessions-dir", str(tmp_path / "s")))
+    try:
+        loaded = app.load_policy(None)
+        assert loaded.sha256 == policy.sha256
+        assert app.load_policy(None) is loaded  # read once, before the app, not again in it
+    finally:
+        app.session_lock.release()

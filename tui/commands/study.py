@@ -125,6 +125,7 @@ def build_app(args, **app_options):
             layout = load_layout(resolve_layout(config.layout))
             if layout.map_text != log.data["layout"]["map"]:
                 raise InputError(resolve_layout(config.layout), "this layout's map differs from the one the session started with")
+            preloaded = _policy_file(config, layout)
         except BaseException:
             log.close()
             raise
@@ -147,6 +148,7 @@ def build_app(args, **app_options):
         else:
             order = condition_order(participant, config.order)
             order_source = f"counterbalanced from {participant}" if config.order == "counterbalanced" else config.order
+        preloaded = _policy_file(config, layout)
         # Everything checked: now hold the id, and look again under the lock (another process may have begun).
         prepare_sessions_dir(sessions)
         lock = SessionLock.acquire(sessions, participant)
@@ -158,7 +160,7 @@ def build_app(args, **app_options):
         pilot = bool(args.pilot)
 
     def load_policy(progress):
-        return study_policy(config, progress, layout=layout)
+        return preloaded if preloaded is not None else study_policy(config, progress, layout=layout)
 
     try:
         return StudyApp(
@@ -183,6 +185,19 @@ def build_app(args, **app_options):
         if lock is not None:
             lock.release()
         raise
+
+
+def _policy_file(config, layout):
+    """The config's policy file, read and checked before the app takes the terminal; None when it trains one.
+
+    Reading a file is quick, so a bad one is refused with one line before any
+    screen shows or any file is made; training stays in the app, with progress.
+    """
+    if not getattr(config, "policy", None):
+        return None
+    from core.study.policy import study_policy
+
+    return study_policy(config, layout=layout)
 
 
 def run(args) -> int:
