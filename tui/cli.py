@@ -72,6 +72,7 @@ def _main(argv: list[str] | None) -> int:
         return 0
     try:
         _refuse_empty_values(parser, args)
+        _refuse_output_over_input(parser, args)
     except InputError as exc:
         print(f"handover: error: {exc}", file=sys.stderr)
         return 2
@@ -95,6 +96,48 @@ def _main(argv: list[str] | None) -> int:
                 signal.signal(signum, handler)
             except (ValueError, TypeError):
                 pass
+
+
+OUTPUT_OPTIONS = ("out", "plot")
+"""Options that name a file a command writes (besides the session files, which their own writer guards)."""
+
+
+def _command_actions(parser: argparse.ArgumentParser, args) -> list[argparse.Action]:
+    """The options and positionals of the command (and nested action) that args ran."""
+    actions = list(parser._actions)
+    current = parser
+    while True:
+        sub = next((a for a in current._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if sub is None or not sub.dest or getattr(args, sub.dest, None) not in sub.choices:
+            return actions
+        current = sub.choices[getattr(args, sub.dest)]
+        actions.extend(current._actions)
+
+
+def _refuse_output_over_input(parser: argparse.ArgumentParser, args) -> None:
+    """An output option may not name a file the same command reads (`evaluate --config c.yaml --out c.yaml`)."""
+    actions = [a for a in _command_actions(parser, args) if a.dest and a.dest != "help"]
+    inputs = []
+    for action in actions:
+        if action.dest in OUTPUT_OPTIONS:
+            continue
+        value = getattr(args, action.dest, None)
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and os.path.isfile(v):
+                inputs.append((action, v))
+    for action in actions:
+        out = getattr(args, action.dest, None) if action.dest in OUTPUT_OPTIONS else None
+        if not isinstance(out, str) or not os.path.exists(out):
+            continue
+        for source, given in inputs:
+            try:
+                same = os.path.samefile(out, given)
+            except OSError:
+                continue
+            if same:
+                name = source.option_strings[-1] if source.option_strings else (source.metavar or source.dest)
+                raise InputError(out, f"is also the {name} file this command reads; "
+                                      f"write {action.option_strings[-1]} elsewhere")
 
 
 def _refuse_empty_values(parser: argparse.ArgumentParser, args) -> None:

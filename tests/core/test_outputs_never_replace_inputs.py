@@ -91,3 +91,30 @@ def test_the_session_writer_itself_may_rewrite_its_record(sessions):
     log = SessionLog.resume(sessions, "P02", autosync=False)
     log.close()  # rewrites P02.json through the same writer: allowed
     assert (sessions / "P02.json").exists()
+
+
+def own_inputs(tmp_path):
+    """Every writing command given one of its own input files as its output, through another spelling of the name."""
+    from core.resources import default_layout_path
+
+    cfg = tmp_path / "settings.yaml"
+    cfg.write_text("evaluate:\n  envs: 2\ntrain:\n  episodes: 50\n")
+    layout = tmp_path / "maze.yaml"
+    layout.write_bytes(default_layout_path().read_bytes())
+    (tmp_path / "alias.yaml").symlink_to(cfg)
+    return [
+        (["evaluate", "--config", str(cfg), "--out", str(cfg)], cfg, "--config"),
+        (["evaluate", "--layout", str(layout), *QUICK_EVAL, "--plot", str(tmp_path / "." / "maze.yaml")], layout, "--layout"),
+        (["evaluate", "--config", str(cfg), "--out", str(tmp_path / "alias.yaml")], cfg, "--config"),
+        (["train", "--layout", str(layout), "--set", "train.episodes=50", "--out", str(layout)], layout, "--layout"),
+        (["lifelong", "--config", str(cfg), "--out", str(cfg)], cfg, "--config"),
+    ]
+
+
+def test_no_command_writes_over_a_file_it_reads(tmp_path, capsys):
+    for argv, victim, option in own_inputs(tmp_path):
+        before = victim.read_bytes()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"is also the {option} file this command reads" in err[0], (argv, err)
+        assert victim.read_bytes() == before, argv
