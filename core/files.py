@@ -29,17 +29,23 @@ def _a(kind: str) -> str:
     return f"an {kind}" if kind[:1].lower() in "aeiou" else f"a {kind}"
 
 
-def read_bounded(path: str | Path, kind: str, max_bytes: int) -> bytes:
+def read_bounded(path: str | Path, kind: str, max_bytes: int, regular: bool = False) -> bytes:
     """The file's bytes, or InputError naming it.
 
     The read is bounded, so /dev/zero given by mistake does not fill memory.
     A FIFO is read like a file (so `--config <(...)` works); one that nobody
-    writes to waits for a writer, and Ctrl+C ends the wait.
+    writes to waits for a writer, and Ctrl+C ends the wait. regular=True
+    refuses anything but a regular file instead (session logs are files that
+    a study wrote; a FIFO or device named as one would only hang the reader).
     """
+    import stat
+
     path = Path(path)
     try:
         if path.is_dir():
             raise InputError(path, f"is a directory, not {_a(kind)}")
+        if regular and path.exists() and not stat.S_ISREG(path.stat().st_mode):
+            raise InputError(path, f"is not a regular file (a FIFO, device or socket), so not {_a(kind)}")
         with open(path, "rb") as fh:
             raw = fh.read(max_bytes + 1)
     except FileNotFoundError:
@@ -55,9 +61,9 @@ def read_bounded(path: str | Path, kind: str, max_bytes: int) -> bytes:
     return raw
 
 
-def read_text(path: str | Path, kind: str, max_bytes: int) -> str:
+def read_text(path: str | Path, kind: str, max_bytes: int, regular: bool = False) -> str:
     """The file as UTF-8 text, or InputError naming it (and the line of a bad byte)."""
-    raw = read_bounded(path, kind, max_bytes)
+    raw = read_bounded(path, kind, max_bytes, regular=regular)
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -22,6 +22,7 @@ import errno
 import json
 import math
 import os
+import stat
 import threading
 import time
 from datetime import datetime, timezone
@@ -149,7 +150,7 @@ def read_journal(path: str | Path) -> tuple[list[dict], int]:
     is an InputError naming the line.
     """
     path = Path(path)
-    raw = read_bounded(path, "session journal", MAX_JOURNAL_BYTES)
+    raw = read_bounded(path, "session journal", MAX_JOURNAL_BYTES, regular=True)
     out: list[dict] = []
     pieces = raw.split(b"\n")
     tail = pieces.pop()  # after the last newline: b"" unless the last write was torn
@@ -464,7 +465,7 @@ class SessionLog:
         lock = options.pop("lock", None) or SessionLock.acquire(journal.parent, participant)
         on_fault = options.pop("on_fault", None)
         try:
-            if journal.stat().st_size == 0:
+            if stat.S_ISREG(journal.stat().st_mode) and journal.stat().st_size == 0:
                 raise InputError(journal, f"is empty: the start of session {participant} failed before anything was "
                                  f"recorded; remove this file, then start {participant} again")
             lines, torn = read_journal(journal)
@@ -818,7 +819,7 @@ def _layout_info(layout: Any) -> dict[str, Any]:
 def load_session(path: str | Path) -> dict:
     """Read and validate a session record (`P07.json`), or InputError."""
     path = Path(path)
-    text = read_text(path, "session log", MAX_JSON_BYTES)
+    text = read_text(path, "session log", MAX_JSON_BYTES, regular=True)
     data = parse_json(text, path, kind="log")
     validate_session(data, path)
     return data

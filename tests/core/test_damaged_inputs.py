@@ -201,3 +201,21 @@ def test_a_link_loop_given_by_name(tmp_path, capsys):
     (tmp_path / "b.json").symlink_to(tmp_path / "a.json")
     assert main(["analyze", str(tmp_path / "a.json")]) == 2
     assert "symbolic link loop" in one_line(capsys)
+
+
+@pytest.mark.parametrize("name, argv", [
+    ("P50.jsonl", ["replay", "{f}"]),
+    ("P50.json", ["replay", "{f}"]),
+    ("P50.jsonl", ["learn", "{f}", "--out", "{d}/l.npz"]),
+    ("P50.json", ["analyze", "{f}"]),
+    ("P50.json", ["export", "{f}", "--out", "{d}/e"]),
+    ("P50.jsonl", ["study", "--resume", "P50", "--sessions-dir", "{d}"]),
+])
+def test_a_fifo_named_as_a_session_log_is_refused_not_waited_on(tmp_path, capsys, name, argv):
+    # Nobody writes to the FIFO: reading it would wait for ever.
+    fifo = tmp_path / name
+    os.mkfifo(fifo)
+    argv = [a.format(f=fifo, d=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = one_line(capsys)
+    assert str(fifo) in err and "regular file" in err, err
