@@ -261,11 +261,10 @@ def _arm_hangup_guard(signum: int) -> None:
 def _force_exit(signum: int) -> None:
     line = (f"handover: did not end within {HANGUP_GRACE_S:g} s of signal {signum}; stopped "
             "(every event synced so far is kept; a study session resumes with --resume)\n").encode()
-    for fd, data in ((sys.__stdout__.fileno() if sys.__stdout__ else 1, _RESTORE), (2, line)):
-        try:
-            os.write(fd, data)
-        except (OSError, ValueError):
-            pass
+    try:
+        os.write(2, _RESTORE + line)  # stderr: where Textual draws
+    except OSError:
+        pass
     os._exit(128 + signum)
 
 
@@ -276,26 +275,31 @@ _WATCHER: list = []
 def _watch_terminal() -> None:
     """While an app runs, treat a terminal that went away as SIGHUP, even when no SIGHUP comes.
 
-    The kernel sends SIGHUP only to the terminal's session leader: under a
-    shell or `make` that is not us, and a killed tmux server or a dropped SSH
-    connection then leaves the app writing into a terminal that is gone.
+    The kernel sends SIGHUP only to the terminal's session leader; an
+    interactive shell passes it on to its jobs, but `make` (as `make demo`
+    runs the app) waits for its child without doing so, and a killed tmux
+    server or a dropped SSH connection then leaves the app writing into a
+    terminal that is gone.
     The terminal's file reports POLLHUP from then on; a thread waits for it.
     """
     if _WATCHER and _WATCHER[0].is_alive():
         return
-    out = sys.__stdout__
-    try:
-        fd = out.fileno() if out is not None else -1
-        if fd < 0 or not os.isatty(fd):
-            return
-    except (OSError, ValueError):
+    fds = []
+    for stream in (sys.__stdin__, sys.__stdout__, sys.__stderr__):  # Textual draws on stderr
+        try:
+            if stream is not None and os.isatty(stream.fileno()):
+                fds.append(stream.fileno())
+        except (OSError, ValueError):
+            pass
+    if not fds:
         return
     import select
     import threading
 
     def watch() -> None:
         poller = select.poll()
-        poller.register(fd, 0)  # events 0: only POLLHUP, POLLERR and POLLNVAL are reported
+        for fd in fds:
+            poller.register(fd, 0)  # events 0: only POLLHUP, POLLERR and POLLNVAL are reported
         while _HOOKS:
             try:
                 ready = poller.poll(500)

@@ -84,7 +84,9 @@ def test_a_command_that_cannot_end_after_a_hang_up_is_stopped(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=ENDS_WITHIN_S,
                           cwd=tmp_path)
     assert done.returncode == 129
-    assert done.stderr.strip().splitlines() == [
+    restore, _, message = done.stderr.rpartition("handover: ")
+    assert "\x1b[?1049l" in restore  # the terminal is told to leave the alternate screen (on stderr, where apps draw)
+    assert ("handover: " + message).strip().splitlines() == [
         "handover: did not end within 0.5 s of signal 1; stopped (every event synced so far is kept; "
         "a study session resumes with --resume)"]
-    assert "\x1b[?1049l" in done.stdout  # the terminal is told to leave the alternate screen
+    assert done.stdout == ""
