@@ -136,8 +136,8 @@ def _refuse_output_over_input(parser: argparse.ArgumentParser, args) -> None:
                 continue
             if same:
                 name = source.option_strings[-1] if source.option_strings else (source.metavar or source.dest)
-                raise InputError(out, f"is also the {name} file this command reads; "
-                                      f"write {action.option_strings[-1]} elsewhere")
+                raise InputError(out, f"is also the {name} file this command reads; {action.option_strings[-1]} "
+                                      "would overwrite it: write it elsewhere")
 
 
 def _refuse_empty_values(parser: argparse.ArgumentParser, args) -> None:

@@ -87,6 +87,9 @@ class Terminal:
     def finish(self, timeout: float = 30) -> int:
         try:
             code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            tail = self.text()[-1500:].encode("unicode_escape").decode()
+            raise AssertionError(f"still running {timeout} s later; the last output: {tail}") from None
         finally:
             if self.proc.poll() is None:
                 os.killpg(self.proc.pid, signal.SIGKILL)
