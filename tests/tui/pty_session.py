@@ -40,7 +40,7 @@ class Terminal:
                                          preexec_fn=_controlling_terminal, cwd=cwd)
         else:
             self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave, env=env,
-                                         start_new_session=True, cwd=cwd)
+                                         start_new_session=True, preexec_fn=_terminal_signals, cwd=cwd)
         os.close(slave)
         self._closed = False
         self.out = bytearray()
@@ -142,7 +142,15 @@ sys.exit(child.wait())
 """
 
 
+def _terminal_signals() -> None:
+    # What a command started from a terminal gets: Ctrl+C and Ctrl+\ at their defaults. A test run
+    # started in the background (`make test &`, a CI runner) has them ignored, and children inherit that.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
 def _controlling_terminal() -> None:
+    _terminal_signals()
     os.setsid()
     fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
