@@ -228,7 +228,7 @@ def pop_signal_hook(hook) -> None:
         _HOOKS.remove(hook)
 
 
-HANGUP_GRACE_S = 5.0
+HANGUP_GRACE_S = 10.0
 """After SIGHUP or SIGTERM, how long a command may take to end by itself before it is stopped."""
 
 _GUARD: list = []
