@@ -278,8 +278,7 @@ def _watch_terminal() -> None:
     The kernel sends SIGHUP only to the terminal's session leader; an
     interactive shell passes it on to its jobs, but `make` (as `make demo`
     runs the app) waits for its child without doing so, and a killed tmux
-    server or a dropped SSH connection then leaves the app writing into a
-    terminal that is gone.
+    server then leaves the app writing into a terminal that is gone.
     The terminal's file reports POLLHUP from then on; a thread waits for it.
     """
     if _WATCHER and _WATCHER[0].is_alive():
