@@ -44,7 +44,7 @@ def read_bounded(path: str | Path, kind: str, max_bytes: int, regular: bool = Fa
     try:
         if path.is_dir():
             raise InputError(path, f"is a directory, not {_a(kind)}")
-        if regular and path.exists() and not stat.S_ISREG(path.stat().st_mode):
+        if regular and not stat.S_ISREG(path.stat().st_mode):  # a missing file: FileNotFoundError below
             raise InputError(path, f"is not a regular file (a FIFO, device or socket), so not {_a(kind)}")
         with open(path, "rb") as fh:
             raw = fh.read(max_bytes + 1)

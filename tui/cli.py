@@ -114,6 +114,11 @@ def _command_actions(parser: argparse.ArgumentParser, args) -> list[argparse.Act
         actions.extend(current._actions)
 
 
+def _option_name(action: argparse.Action) -> str:
+    """How the user wrote the option or argument: `--out`, or the positional's metavar."""
+    return action.option_strings[-1] if action.option_strings else action.metavar or action.dest
+
+
 def _refuse_output_over_input(parser: argparse.ArgumentParser, args) -> None:
     """An output option may not name a file the same command reads (`evaluate --config c.yaml --out c.yaml`)."""
     actions = [a for a in _command_actions(parser, args) if a.dest and a.dest != "help"]
@@ -135,28 +140,17 @@ def _refuse_output_over_input(parser: argparse.ArgumentParser, args) -> None:
             except OSError:
                 continue
             if same:
-                name = source.option_strings[-1] if source.option_strings else (source.metavar or source.dest)
-                raise InputError(out, f"is also the {name} file this command reads; {action.option_strings[-1]} "
-                                      "would overwrite it: write it elsewhere")
+                raise InputError(out, f"is also the {_option_name(source)} file this command reads; "
+                                      f"{_option_name(action)} would overwrite it: write it elsewhere")
 
 
 def _refuse_empty_values(parser: argparse.ArgumentParser, args) -> None:
     """An option given an empty value (`--out ''`) is an error, never the same as leaving it out."""
-    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
-    actions = list(parser._actions)
-    chosen = sub.choices.get(getattr(args, "command", None)) if sub is not None else None
-    while chosen is not None:
-        actions.extend(chosen._actions)
-        nested = next((a for a in chosen._actions if isinstance(a, argparse._SubParsersAction)), None)
-        chosen = None
-        if nested is not None and nested.dest and getattr(args, nested.dest, None) in nested.choices:
-            chosen = nested.choices[getattr(args, nested.dest)]
-    for action in actions:
+    for action in _command_actions(parser, args):
         value = getattr(args, action.dest, None) if action.dest else None
         values = value if isinstance(value, list) else [value]
         if any(isinstance(v, str) and not v.strip() for v in values):
-            name = action.option_strings[-1] if action.option_strings else action.metavar or action.dest
-            raise InputError(name, "empty file name or value; give one or leave the option out")
+            raise InputError(_option_name(action), "empty file name or value; give one or leave the option out")
 
 
 def _run(args) -> int:

@@ -465,7 +465,8 @@ class SessionLog:
         lock = options.pop("lock", None) or SessionLock.acquire(journal.parent, participant)
         on_fault = options.pop("on_fault", None)
         try:
-            if stat.S_ISREG(journal.stat().st_mode) and journal.stat().st_size == 0:
+            found = journal.stat()
+            if stat.S_ISREG(found.st_mode) and found.st_size == 0:
                 raise InputError(journal, f"is empty: the start of session {participant} failed before anything was "
                                  f"recorded; remove this file, then start {participant} again")
             lines, torn = read_journal(journal)

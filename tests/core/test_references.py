@@ -52,8 +52,8 @@ def repository_files(root: Path) -> list[Path]:
     return found
 
 
-def find_references(paths: list[Path], root: Path) -> list[str]:
-    """`path:line: what (text)` for every outside reference in the text files among paths."""
+def find_references(paths: list[Path], root: Path, patterns: dict[str, re.Pattern[str]] = PATTERNS) -> list[str]:
+    """`path:line: what (text)` for every match of patterns in the text files among paths."""
     hits = []
     for path in sorted(paths):
         try:
@@ -63,7 +63,7 @@ def find_references(paths: list[Path], root: Path) -> list[str]:
         if b"\0" in data[:8192]:
             continue  # binary (figures, policy files)
         for number, line in enumerate(data.decode("utf-8", "replace").splitlines(), 1):
-            for what, pattern in PATTERNS.items():
+            for what, pattern in patterns.items():
                 if pattern.search(line):
                     rel = path.relative_to(root) if path.is_relative_to(root) else path
                     hits.append(f"{rel}:{number}: {what} ({line.strip()[:120]})")
@@ -80,17 +80,7 @@ PLAIN = re.compile(_spec_word + "|" + "[Ii]" + "ssue [0-9]|the " + "bri" + "ef|a
 
 
 def test_the_plain_search_finds_nothing():
-    hits = []
-    for path in sorted(repository_files(ROOT)):
-        try:
-            data = path.read_bytes()
-        except (FileNotFoundError, IsADirectoryError):
-            continue
-        if b"\0" in data[:8192]:
-            continue
-        for number, line in enumerate(data.decode("utf-8", "replace").splitlines(), 1):
-            if PLAIN.search(line):
-                hits.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:120]}")
+    hits = find_references(repository_files(ROOT), ROOT, {"the plain search": PLAIN})
     assert not hits, "reword (the plain search also matches inside words):\n" + "\n".join(hits)
 
 
