@@ -267,18 +267,19 @@ class ParticipantDriver:
         if not await self.settle(lambda: self.app.focused is widget, key):
             raise self.fail(key, f"{what} does not have the focus")
 
-    def visible(self, widget) -> bool:
-        """Is any cell of the widget on the screen (not scrolled away, not clipped)?"""
+    def visible(self, widget, part=None) -> bool:
+        """Is any cell of the widget (of `part`, a Region in it) on the screen (not scrolled away, not clipped)?"""
         try:
             geometry = self.app.screen.find_widget(widget)
         except Exception:
             return False
-        region = geometry.region.intersection(geometry.clip)
+        region = geometry.region if part is None else part.translate(geometry.region.offset)
+        region = region.intersection(geometry.region).intersection(geometry.clip)
         return widget.display and region.width > 0 and region.height > 0
 
-    async def must_show(self, widget, what: str, key: str | None = None) -> None:
-        """Fail unless `widget` is (or, after the app settles, gets) on the screen."""
-        if not await self.settle(lambda: self.visible(widget), key):
+    async def must_show(self, widget, what: str, key: str | None = None, part=None) -> None:
+        """Fail unless `widget` (`part` of it) is (or, after the app settles, gets) on the screen."""
+        if not await self.settle(lambda: self.visible(widget, part), key):
             raise self.fail(key, f"did not render {what} (not on screen)")
 
     # ---- the session ---------------------------------------------------
@@ -471,7 +472,7 @@ class ParticipantDriver:
             raise self.fail(None, f"the card cursor did not reach card {target + 1}")
         flips = game.flips
         board = screen.view.board
-        await self.must_show(board.card(target), f"card {target + 1}", "enter")
+        await self.must_show(board, f"card {target + 1}", "enter", board.card_region(target))
         if game.visible(target):
             # The model may pick a card still face up from a mismatch that has not turned back yet; the game
             # ignores it (in the engine-level pilot as here). The key must change nothing then.
@@ -485,11 +486,11 @@ class ParticipantDriver:
         def turned() -> bool:
             # The game turned this card (a zero flip-back delay may turn a mismatch back at once), and the
             # board shows the card as the game has it now.
-            card = board.card(target)
+            look = board.look(target)
             return (game.flips == flips + 1
                     and any(e["type"] == "card_flip" and e["index"] == target for e in game.events[logged:])
-                    and card.has_class("-up") == game.face_up[target]
-                    and card.has_class("-cleared") == game.cleared[target])
+                    and look is not None and look.face_up == game.face_up[target]
+                    and look.cleared == game.cleared[target])
 
         await self.press("enter", turned, f"card {target + 1} to turn face up")
 

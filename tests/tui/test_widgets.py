@@ -131,16 +131,41 @@ async def test_card_click_and_keys_flip(policy):
     async with app.run_test(size=(160, 50)) as pilot:
         await pilot.pause()
         board = app.query_one(CardBoard)
-        await pilot.click(board.card(2))
+        await pilot.click(board, offset=board.card_region(2).center)
         assert app.game.face_up[2] and app.game.flips == 1
-        assert board.card(2).has_class("-up")
+        assert board.look(2).face_up
+        gutter = board.card_region(0).right  # the blank column between two cards flips nothing
+        await pilot.click(board, offset=(gutter, 1))
+        assert app.game.flips == 1
         view = app.query_one(SupervisionView)
         view.focus()
         await pilot.press("d", "s", "enter")
         i = app.game.cols + 1
         assert app.game.cursor == (1, 1)
         assert app.game.flips == 2 and (app.game.face_up[i] or app.game.cleared[i])
-        assert board.card(i).has_class("-cursor")
+        assert board.look(i).cursor and not board.look(2).cursor
+
+
+async def test_card_board_repaints_only_the_card_that_changed(policy):
+    app = Host(policy)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        board = app.query_one(CardBoard)
+        assert board.card_at(*board.card_region(5).offset) == 5
+        assert board.card_at(board.card_region(0).right, 0) is None  # the gutter
+        assert board.card_at(0, board.size_needed[1]) is None  # below the board
+        refreshed = []
+        original = board.refresh
+        board.refresh = lambda *regions, **kw: refreshed.append(regions) or original(*regions, **kw)
+        board.flip(3)
+        assert refreshed == [(board.card_region(3),)]
+        refreshed.clear()
+        board.sync()  # nothing changed: nothing repainted
+        assert refreshed == []
+        region = board.region
+        await pilot.hover(None, offset=(region.x + board.card_region(6).x + 1, region.y + board.card_region(6).y + 1))
+        assert board.hover == 6 and board.look(6).hover
+        assert "░" in board.line_text()[board.card_region(6).y + 1]
 
 
 @pytest.mark.parametrize("size", [(120, 40), (160, 50)])

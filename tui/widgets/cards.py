@@ -1,22 +1,35 @@
 """The memory-matching board, drawn from `core.study.cards.CardGame`.
 
-Each card is a small widget: a mouse click flips it. The keyboard moves a
-cursor (`move_cursor`) and flips the card under it (`flip_cursor`); the keys
+One widget draws every card with the line API: a card is a bordered box
+(`card_size`, border included) in a grid with one blank column between
+cards. A mouse click flips the card under it. The keyboard moves a cursor
+(`move_cursor`) and flips the card under it (`flip_cursor`); the keys
 themselves are bound by the screen (`SupervisionView`), so that robot keys and
 card keys never overlap. The board posts `CardBoard.Flipped` after every
 flip so the screen can update its status line.
+
+When a card changes (turned, cleared, the cursor or the mouse arrives or
+leaves), only that card's cells are repainted. One widget rather than a
+widget per card matters for speed: Textual re-renders every widget under the
+area a frame updates, and the board sits between the maze and the maps,
+which change at every robot step.
+
+Colours come from the component classes below, styled in widgets.tcss with
+theme variables.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
-from textual import events, on
-from textual.app import ComposeResult
+from rich.segment import Segment
+from rich.style import Style
+from textual import events
+from textual.geometry import Region, Size
 from textual.message import Message
+from textual.strip import Strip
 from textual.widget import Widget
-from textual.widgets import Static
 
 from .sizing import CARD_GUTTER, CARD_SIZES, cards_size
 
@@ -24,6 +37,10 @@ FACE_DOWN = "?"
 CLEARED_MARK = "·"
 BACK_PATTERN = "░"
 """Texture of a face-down card's back, around the "?" (cards larger than the smallest)."""
+
+ROUND = ("╭", "─", "╮", "│", "╰", "╯")
+HEAVY = ("┏", "━", "┓", "┃", "┗", "┛")
+"""Border characters: every card, and the card under the cursor."""
 
 
 def card_text(symbol: str, face_up: bool, cleared: bool, inner: tuple[int, int]) -> str:
@@ -39,42 +56,27 @@ def card_text(symbol: str, face_up: bool, cleared: bool, inner: tuple[int, int])
     return "\n".join(rows)
 
 
-class Card(Static):
-    """One card slot; a click asks the board to flip it."""
+class CardLook(NamedTuple):
+    """How one card is drawn: what the board last painted (tests and the app pilot read it)."""
 
-    @dataclass
-    class Clicked(Message):
-        """The card was clicked."""
-
-        index: int
-        """Card index on the board (row-major)."""
-
-    def __init__(self, index: int) -> None:
-        super().__init__(FACE_DOWN, id=f"card-{index}", classes="card", markup=False)
-        self.index = index
-        self._shown: tuple | None = None
-        self.inner: tuple[int, int] = (CARD_SIZES[0][0] - 2, CARD_SIZES[0][1] - 2)
-        """(columns, rows) inside the border."""
-
-    def on_click(self, event: events.Click) -> None:
-        event.stop()
-        self.post_message(self.Clicked(self.index))
-
-    def show(self, symbol: str, face_up: bool, cleared: bool, cursor: bool) -> None:
-        """Update text and classes, only when something changed."""
-        key = (symbol, face_up, cleared, cursor, self.inner)
-        if key == self._shown:
-            return
-        self._shown = key
-        self.update(card_text(symbol, face_up, cleared, self.inner))
-        self.set_class(not (face_up or cleared), "-down")
-        self.set_class(face_up, "-up")
-        self.set_class(cleared, "-cleared")
-        self.set_class(cursor, "-cursor")
+    symbol: str
+    face_up: bool
+    cleared: bool
+    cursor: bool
+    hover: bool
 
 
 class CardBoard(Widget):
     """A grid of cards over one CardGame; `clock()` gives the round time."""
+
+    COMPONENT_CLASSES = {
+        "cards--down",
+        "cards--up",
+        "cards--cleared",
+        "cards--border",
+        "cards--border-hover",
+        "cards--border-cursor",
+    }
 
     @dataclass
     class Flipped(Message):
@@ -105,15 +107,14 @@ class CardBoard(Widget):
         self.clock = clock
         self.card_size = CARD_SIZES[0]
         """(width, height) of one card, border included (set by the screen with `configure`)."""
+        self.hover: int | None = None
+        """Index of the card under the mouse."""
+        self._looks: list[CardLook | None] = []
+        self._lines: dict[int, Strip] = {}
+        self._base: Style | None = None
 
-    def compose(self) -> ComposeResult:
-        for i in range(self.game.rows * self.game.cols):
-            yield Card(i)
-
+    # -- geometry -------------------------------------------------------------
     def on_mount(self) -> None:
-        self.styles.grid_size_columns = self.game.cols
-        self.styles.grid_size_rows = self.game.rows
-        self.styles.grid_gutter_vertical = CARD_GUTTER
         self._apply_size()
         self.sync()
 
@@ -131,27 +132,69 @@ class CardBoard(Widget):
         w, h = self.size_needed
         self.styles.width = w
         self.styles.height = h
-        for card in self.query(Card):
-            card.styles.width, card.styles.height = self.card_size
-            card.inner = (max(1, self.card_size[0] - 2), max(1, self.card_size[1] - 2))
+        self._lines.clear()
+        self.refresh(layout=True)
+
+    @property
+    def inner(self) -> tuple[int, int]:
+        """(columns, rows) inside one card's border."""
+        return max(1, self.card_size[0] - 2), max(1, self.card_size[1] - 2)
 
     @property
     def size_needed(self) -> tuple[int, int]:
         """(width, height) in cells of the board with its cards."""
         return cards_size(self.game.rows, self.game.cols, self.card_size)
 
+    def get_content_width(self, container: Size, viewport: Size) -> int:
+        return self.size_needed[0]
+
+    def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
+        return self.size_needed[1]
+
+    def card_region(self, index: int) -> Region:
+        """Cells of card `index` in the widget."""
+        w, h = self.card_size
+        row, col = divmod(index, self.game.cols)
+        return Region(col * (w + CARD_GUTTER), row * h, w, h)
+
+    def card_at(self, x: int, y: int) -> int | None:
+        """Index of the card at widget cell (x, y); None on a gutter, off the board or past the last card."""
+        w, h = self.card_size
+        col, within = divmod(x, w + CARD_GUTTER)
+        row = y // h if y >= 0 else -1
+        if x < 0 or within >= w or not (0 <= row < self.game.rows) or col >= self.game.cols:
+            return None
+        index = row * self.game.cols + col
+        return index if index < len(self.game.cards) else None
+
+    # -- state ----------------------------------------------------------------
+    def look(self, index: int) -> CardLook | None:
+        """What the board shows of card `index` (None past the last card)."""
+        return self._looks[index] if index < len(self._looks) else None
+
     def sync(self) -> None:
-        """Show the game's current state on the cards."""
+        """Show the game's current state; repaint only the cards that changed."""
         g = self.game
         n = len(g.cards)
         cursor = g.cursor_index
-        for card in self.query(Card):
-            i = card.index
-            if i >= n:
-                card.display = False
-                continue
-            card.display = True
-            card.show(g.cards[i], g.face_up[i], g.cleared[i], i == cursor)
+        looks = [CardLook(g.cards[i], bool(g.face_up[i]), bool(g.cleared[i]), i == cursor, i == self.hover)
+                 for i in range(n)]
+        old = self._looks
+        self._looks = looks
+        if len(old) != len(looks):
+            self._lines.clear()
+            self.refresh()
+            return
+        for i, (was, now) in enumerate(zip(old, looks)):
+            if was != now:
+                self._repaint(i)
+
+    def _repaint(self, index: int) -> None:
+        region = self.card_region(index)
+        for y in range(region.y, region.bottom):
+            self._lines.pop(y, None)
+        if self.is_mounted:
+            self.refresh(region)
 
     def advance(self, t: float) -> list[dict]:
         """Let delayed turns happen (mismatch turned back, new board dealt)."""
@@ -174,11 +217,96 @@ class CardBoard(Widget):
         self.game.move_cursor(drow, dcol)
         self.sync()
 
-    def card(self, index: int) -> Card:
-        """The widget of one card (tests click it)."""
-        return self.query_one(f"#card-{index}", Card)
+    # -- mouse ----------------------------------------------------------------
+    def on_click(self, event: events.Click) -> None:
+        index = self.card_at(event.x, event.y)
+        if index is not None:
+            event.stop()
+            self.flip(index)
 
-    @on(Card.Clicked)
-    def _clicked(self, message: Card.Clicked) -> None:
-        message.stop()
-        self.flip(message.index)
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        self._set_hover(self.card_at(event.x, event.y))
+
+    def on_leave(self, event: events.Leave) -> None:
+        self._set_hover(None)
+
+    def _set_hover(self, index: int | None) -> None:
+        if index != self.hover:
+            self.hover = index
+            self.sync()
+
+    # -- drawing --------------------------------------------------------------
+    def _base_style(self) -> Style:
+        """The widget's own style (cached: computing it walks the DOM)."""
+        if self._base is None:
+            self._base = self.rich_style
+        return self._base
+
+    def notify_style_update(self) -> None:
+        self._base = None
+        self._lines.clear()  # a theme change: every cached line carries old colours
+        super().notify_style_update()
+
+    def _style(self, name: str, partial: bool = True) -> Style:
+        return self.get_component_rich_style(name, partial=partial)
+
+    def _card_segments(self, look: CardLook, within: int) -> list[Segment]:
+        """Row `within` of one card, border included."""
+        w, h = self.card_size
+        iw, ih = self.inner
+        # Whole styles, not partial ones: `$text` is an automatic colour, worked out against the face's background.
+        if look.face_up:
+            face = self._style("cards--up", partial=False)
+        elif look.cleared:
+            face = self._style("cards--cleared", partial=False)
+        else:
+            face = self._style("cards--down", partial=False)
+        fill = Style(bgcolor=face.bgcolor) if face.bgcolor is not None else Style()
+        if look.cursor:
+            chars, edge = HEAVY, self._style("cards--border-cursor")
+        else:
+            chars, edge = ROUND, self._style("cards--border-hover" if look.hover else "cards--border")
+        edge = fill + Style(color=edge.color)
+        tl, hz, tr, vt, bl, br = chars
+        if within == 0:
+            return [Segment(tl + hz * (w - 2) + tr, edge)]
+        if within == h - 1:
+            return [Segment(bl + hz * (w - 2) + br, edge)]
+        lines = card_text(look.symbol, look.face_up, look.cleared, (iw, ih)).split("\n")
+        row = within - 1 - (ih - len(lines)) // 2
+        text = lines[row] if 0 <= row < len(lines) else ""
+        left = (iw - len(text)) // 2
+        segs = [Segment(vt, edge)]
+        if left:
+            segs.append(Segment(" " * left, fill))
+        if text:
+            segs.append(Segment(text, face))
+        if iw - left - len(text):
+            segs.append(Segment(" " * (iw - left - len(text)), fill))
+        segs.append(Segment(vt, edge))
+        return segs
+
+    def render_line(self, y: int) -> Strip:
+        width = self.size.width
+        cached = self._lines.get(y)
+        if cached is not None and cached.cell_length == width:
+            return cached
+        base = self._base_style()
+        w, h = self.card_size
+        g = self.game
+        row, within = divmod(y, h)
+        segs: list[Segment] = []
+        if 0 <= row < g.rows:
+            for col in range(g.cols):
+                if col:
+                    segs.append(Segment(" " * CARD_GUTTER))
+                i = row * g.cols + col
+                look = self.look(i)
+                segs.extend(self._card_segments(look, within) if look is not None else [Segment(" " * w)])
+        strip = Strip(Segment.simplify(Segment.apply_style(segs, base))).adjust_cell_length(width, base)
+        self._lines[y] = strip
+        return strip
+
+    def line_text(self) -> list[str]:
+        """The board as plain text (tests)."""
+        return [self.render_line(y).text for y in range(self.size_needed[1])]
