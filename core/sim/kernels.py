@@ -407,6 +407,10 @@ def cell_reachable(neighbours, start, goal, blocked, seen, queue):
 # --- metrics --------------------------------------------------------------------------------
 
 
+HUCB_AHEAD = 2
+"""States ahead whose greedy history `hucb_greedy` loads early."""
+
+
 def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, u, out, buf, r0, r1):
     """HUCB upper bound of the greedy action of states [r0, r1), reading the draws u in state order.
 
@@ -423,7 +427,18 @@ def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, u, out, buf, r0, r1)
     top = samples - lo  # sorted positions lo, lo + 1 are the smallest two of the `top` largest...
     keep_top = top <= lo + 2  # ...or the largest two of the lo + 2 smallest, whichever is fewer
     m = top if keep_top else lo + 2
+    touch = 0.0
     for row in range(r0, r1):
+        ahead = row + HUCB_AHEAD
+        if ahead < r1:
+            # Load a later state's history now: a large maze's histories are far out of cache, and
+            # these loads overlap with this state's bootstrap instead of stalling when it gets there.
+            b = 0
+            if q[ahead, 1] > q[ahead, b]:
+                b = 1
+            if q[ahead, 2] > q[ahead, b]:
+                b = 2
+            touch += hist[ahead, b, 0] + hist[ahead, b, N // 2] + hist[ahead, b, N - 1]
         a = 0
         if q[row, 1] > q[row, a]:
             a = 1
@@ -480,6 +495,7 @@ def hucb_greedy(hist, hist_n, q, group, samples, lo, gamma, u, out, buf, r0, r1)
             out[row] = xb - diff * (1 - gamma)
         else:
             out[row] = xa + diff * gamma
+    buf[0] = touch  # scratch space: the loads must go somewhere for the compiler to keep them
     return k
 
 

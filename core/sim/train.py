@@ -68,7 +68,9 @@ class TrainedTables:
     w_m2: np.ndarray
     """(E, S, 3) running sum of squared deviations from the mean (Welford M2)."""
     hist: np.ndarray
-    """(E, S, 3, N) ring buffer of the last N values of Q(s, a)."""
+    """(E, S, 3, N) ring buffer of the last N values of Q(s, a). Only the first min(hist_n, N) slots
+    of a pair hold its values; what the others hold (zeros, or an earlier batch's values in a
+    reused `TableBuffer`) is never read."""
     hist_n: np.ndarray
     """(E, S, 3) values ever written to the ring buffer (next slot = hist_n % N)."""
     steps: int
@@ -115,7 +117,9 @@ class TableBuffer:
     and a large maze's tables are hundreds of MiB per batch (on the machine
     this was written on, touching a fresh 256 MiB once took 2.8 s against
     0.04 s to zero it again). A buffer is zeroed in place for each batch
-    instead, which gives the same tables.
+    instead, which gives the same tables, except for the ring buffers: four
+    fifths of the memory, and a slot at or beyond its pair's count is never
+    read (`TrainedTables.hist`), so they keep the last batch's values.
     """
 
     def __init__(self, capacity: int, n_states: int, n_hist: int):
@@ -127,10 +131,10 @@ class TableBuffer:
         return n_envs <= t.n_envs and t.q.shape[1] == n_states and t.hist.shape[-1] == n_hist
 
     def take(self, n_envs: int) -> tuple[TrainedTables, np.ndarray]:
-        """Zeroed tables (and last-episode marks of -1) for n_envs environments: views into the buffer."""
+        """Zeroed tables (ring buffers aside) and last-episode marks of -1 for n_envs environments: views into the buffer."""
         t = self.tables
         views = TrainedTables(*(a[:n_envs] for a in (t.q, t.visits, t.w_n, t.w_mean, t.w_m2, t.hist, t.hist_n)), 0)
-        for a in (views.q, views.visits, views.w_n, views.w_mean, views.w_m2, views.hist, views.hist_n):
+        for a in (views.q, views.visits, views.w_n, views.w_mean, views.w_m2, views.hist_n):
             a[...] = 0
         last_ep = self.last_ep[:n_envs]
         last_ep[...] = -1
