@@ -229,3 +229,17 @@ async def test_each_round_shows_the_maps_of_the_policy_it_ran(policy, tmp_path):
         await pilot.press("n")  # the keys still reach the new view's round
         assert app.replay.position == at_start + 1
         assert app.view.status.info.elapsed_s == app.replay.times[at_start]
+
+
+async def test_a_click_on_a_card_changes_nothing_in_a_replay(pilot_dir):
+    """Nobody plays in a replay: no card turns under the mouse, and none lights up as if it could."""
+    app, _ = app_for(pilot_dir / "SIM01.json", Wall(), play=False)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        board = app.view.board
+        before = (app.replay.snapshot, [board.look(i) for i in range(len(board.game.cards))])
+        for i in (0, 3):
+            await pilot.click(board, offset=board.card_region(i).center)
+        await pilot.hover(board, offset=board.card_region(1).center)
+        assert board.hover is None
+        assert (app.replay.snapshot, [board.look(i) for i in range(len(board.game.cards))]) == before

@@ -98,6 +98,7 @@ class CardBoard(Widget):
         game: Any,
         clock: Callable[[], float],
         *,
+        interactive: bool = True,
         name: str | None = None,
         id: str | None = None,
         classes: str | None = None,
@@ -107,6 +108,8 @@ class CardBoard(Widget):
         self.clock = clock
         self.card_size = CARD_SIZES[0]
         """(width, height) of one card, border included (set by the screen with `configure`)."""
+        self.interactive = interactive
+        """False in a read-only view (a replay, the live view): the mouse neither flips nor highlights a card."""
         self.hover: int | None = None
         """Index of the card under the mouse."""
         self._looks: list[CardLook | None] = []
@@ -219,13 +222,15 @@ class CardBoard(Widget):
 
     # -- mouse ----------------------------------------------------------------
     def on_click(self, event: events.Click) -> None:
+        if not self.interactive:
+            return
         index = self.card_at(event.x, event.y)
         if index is not None:
             event.stop()
             self.flip(index)
 
     def on_mouse_move(self, event: events.MouseMove) -> None:
-        self._set_hover(self.card_at(event.x, event.y))
+        self._set_hover(self.card_at(event.x, event.y) if self.interactive else None)
 
     def on_leave(self, event: events.Leave) -> None:
         self._set_hover(None)

@@ -15,7 +15,7 @@ surface: `env` (with `goal`, `trap`), `state` (-1 before the start), `pose`
 `advance(t)`, `step()`, `human_toggle(t)`, `human_action(index, t)` (each
 returning a list of event dicts) and a writable `on_alarm(beeps)` callback.
 A read-only view (a replay) can set `readonly=True`: then no key reaches the
-engine.
+engine and no click turns a card.
 
 Layout: on every resize `tui.widgets.sizing.plan` picks the arrangement of
 the three panels, the cell scale of the maze and the maps, how many maps show
@@ -153,7 +153,7 @@ class SupervisionView(Widget, can_focus=True):
                     yield HeatmapView(self.policy, self.metric, self.fraction, mono=self.mono, id="heatmap")
             with Vertical(id="card-panel", classes="panel") as panel:
                 panel.border_title = "cards"
-                yield CardBoard(self.cards, self.clock, id="cards")
+                yield CardBoard(self.cards, self.clock, interactive=not self.readonly, id="cards")
         yield StatusBar(id="status")
 
     def on_mount(self) -> None:
