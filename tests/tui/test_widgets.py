@@ -228,3 +228,13 @@ async def test_too_small_names_a_size_that_fits(policy):
         await pilot.resize_terminal(w, h)
         await pilot.pause()
         assert not view.too_small
+
+
+def test_the_status_line_breaks_between_words_when_it_does_not_fit():
+    from tui.widgets.status import first_line
+
+    assert first_line("time 0:02 │ alarms 0", 40) == "time 0:02 │ alarms 0"
+    assert first_line("time 0:02 │ alarms 0", 12) == "time 0:02 │"
+    assert first_line("time 0:02 │ alarms 0", 11) == "time 0:02 │"
+    assert first_line("time 0:02 │ alarms 0", 10) == "time 0:02"
+    assert first_line("unbreakable", 4) == "unbreakable"  # one word: the strip crops it to the width

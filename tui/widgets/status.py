@@ -4,9 +4,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from textual.content import Content
+from rich.cells import cell_len
+from rich.segment import Segment
+from rich.style import Style
 from textual.reactive import reactive
+from textual.strip import Strip
 from textual.widget import Widget
+
+
+def first_line(text: str, width: int) -> str:
+    """What fits of `text` on one line of `width` cells, broken between words as wrapping text does."""
+    if cell_len(text) <= width:
+        return text
+    cut = text.rfind(" ", 0, width + 1)
+    if cut <= 0:
+        return text  # one long word: cropped to the width when drawn
+    return text[:cut].rstrip()
 
 
 def clock_text(seconds: float) -> str:
@@ -54,13 +67,36 @@ class StatusInfo:
 
 
 class StatusBar(Widget):
-    """Shows a StatusInfo; repaints only when the shown text changes."""
+    """Shows a StatusInfo; repaints only when the shown text changes.
+
+    Drawn with the line API: the clock changes the text every second or so,
+    and one cached strip is far cheaper to redraw than a rendered Content.
+    """
 
     info: reactive[StatusInfo] = reactive(StatusInfo, repaint=False)
+
+    def __init__(self, *, name: str | None = None, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(name=name, id=id, classes=classes)
+        self._strip: tuple[str, int, Strip] | None = None
 
     def watch_info(self, old: StatusInfo, new: StatusInfo) -> None:
         if old.text() != new.text():
             self.refresh()
 
-    def render(self) -> Content:
-        return Content(self.info.text())
+    def notify_style_update(self) -> None:
+        self._strip = None  # a theme change
+        super().notify_style_update()
+
+    def render_line(self, y: int) -> Strip:
+        width = self.size.width
+        text = self.info.text() if y == 0 else ""
+        cached = self._strip
+        if y == 0 and cached is not None and cached[:2] == (text, width):
+            return cached[2]
+        base = self.rich_style
+        shown = first_line(text, width)
+        fill = Style(bgcolor=base.bgcolor)  # blank cells carry the background only, as rendered text pads
+        strip = Strip([Segment(shown, base)] if shown else []).crop(0, width).adjust_cell_length(width, fill)
+        if y == 0:
+            self._strip = (text, width, strip)
+        return strip
