@@ -220,9 +220,10 @@ class DemoApp(ThemedApp, App):
             self.engine, policy, cards, self.clock, metric=self.metric, fraction=self.fraction, mono=self.mono,
             id="supervision",
         )
-        main = self.query_one("#main")
-        await main.remove_children()
-        await main.mount(self.view)
+        # The view takes the loading panel's place as a child of the screen itself: one container less
+        # for Textual to redraw on every robot step.
+        await self.query_one("#main").remove()
+        await self.screen.mount(self.view, before=self.query_one(Footer))
         self._update_note()
         self.view.focus()
         self._last = time.monotonic()
