@@ -31,6 +31,7 @@ from textual.message import Message
 from textual.strip import Strip
 from textual.widget import Widget
 
+from .line_styles import LineStyles
 from .sizing import CARD_GUTTER, CARD_SIZES, cards_size
 
 FACE_DOWN = "?"
@@ -66,7 +67,7 @@ class CardLook(NamedTuple):
     hover: bool
 
 
-class CardBoard(Widget):
+class CardBoard(LineStyles, Widget):
     """A grid of cards over one CardGame; `clock()` gives the round time."""
 
     COMPONENT_CLASSES = {
@@ -114,7 +115,6 @@ class CardBoard(Widget):
         """Index of the card under the mouse."""
         self._looks: list[CardLook | None] = []
         self._lines: dict[int, Strip] = {}
-        self._base: Style | None = None
 
     # -- geometry -------------------------------------------------------------
     def on_mount(self) -> None:
@@ -241,19 +241,8 @@ class CardBoard(Widget):
             self.sync()
 
     # -- drawing --------------------------------------------------------------
-    def _base_style(self) -> Style:
-        """The widget's own style (cached: computing it walks the DOM)."""
-        if self._base is None:
-            self._base = self.rich_style
-        return self._base
-
-    def notify_style_update(self) -> None:
-        self._base = None
-        self._lines.clear()  # a theme change: every cached line carries old colours
-        super().notify_style_update()
-
-    def _style(self, name: str, partial: bool = True) -> Style:
-        return self.get_component_rich_style(name, partial=partial)
+    def forget_drawing(self) -> None:
+        self._lines.clear()
 
     def _card_segments(self, look: CardLook, within: int) -> list[Segment]:
         """Row `within` of one card, border included."""

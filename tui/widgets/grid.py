@@ -20,6 +20,7 @@ from textual.strip import Strip
 from textual.widget import Widget
 
 from .glyphs import ARROWS, BALL, TRAP, follow
+from .line_styles import LineStyles
 from .sizing import GRID_HEADER_LINES, GRID_HEADER_MIN_WIDTH, grid_size
 
 HEADER_LINES = GRID_HEADER_LINES
@@ -34,7 +35,7 @@ ALARM_BANNERS = (
 """The alarm banner, longest first: the widest that fits the panel is shown."""
 
 
-class GridView(Widget):
+class GridView(LineStyles, Widget):
     """The robot's world, as the supervisor sees it."""
 
     COMPONENT_CLASSES = {
@@ -88,7 +89,6 @@ class GridView(Widget):
         """(rows, cols) of the maze in view."""
         self.origin: tuple[int, int] = (0, 0)
         """(row, col) of the maze cell at the window's top left."""
-        self._base: Style | None = None
         self._lines: dict[int, Strip] = {}
         self._cells: dict[tuple[int, int, int], Segment] = {}
         """Cached segments of the cells without the robot: (row, col, row within the cell)."""
@@ -177,23 +177,11 @@ class GridView(Widget):
         self._cells.clear()
         self.refresh()
 
-    def _base_style(self) -> Style:
-        """The widget's own style (cached: computing it walks the DOM, and lines are drawn often)."""
-        if self._base is None:
-            self._base = self.rich_style
-        return self._base
-
-    def notify_style_update(self) -> None:
-        self._base = None
-        # A theme change: every cached line carries old colours.
+    def forget_drawing(self) -> None:
         self._lines.clear()
         self._cells.clear()
-        super().notify_style_update()
 
     # -- drawing ----------------------------------------------------------
-    def _style(self, name: str) -> Style:
-        return self.get_component_rich_style(name, partial=True)
-
     def robot_style(self) -> Style:
         if self.mono:
             return Style(reverse=True, bold=True)

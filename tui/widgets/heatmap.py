@@ -34,6 +34,7 @@ from core.sim.world import N_HEADINGS, pose_of
 
 from ..themes import N_LEVELS
 from .glyphs import ACTION_LETTERS, ARROWS, BALL, FLAGGED_GLYPH, LEVEL_BARS, RAMP_GLYPHS, ROBOT_MARK, TRAP, follow
+from .line_styles import LineStyles
 from .sizing import HEAT_GAP, HEAT_LEGEND_LINES, heat_size
 
 LEGEND_LINES = HEAT_LEGEND_LINES
@@ -110,7 +111,7 @@ class MapSlot(Widget):
         return self.owner.map_line(self.index, y)
 
 
-class HeatmapView(Widget):
+class HeatmapView(LineStyles, Widget):
     """Per-heading confidence maps of a policy, with the robot's state marked."""
 
     COMPONENT_CLASSES = {
@@ -161,7 +162,6 @@ class HeatmapView(Widget):
         self._trap = env.trap
         self._actions = tuple(int(a) for a in policy.actions)
         self._levels: tuple[int, ...] = ()
-        self._base: Style | None = None
         self._lines: dict = {}
         """Cached lines: (map index, line in the map) and ("legend", line)."""
         self._cells: dict[tuple[int, int, bool], list[Segment]] = {}
@@ -307,17 +307,9 @@ class HeatmapView(Widget):
         self._place_slots()
         self.refresh()
 
-    def _base_style(self) -> Style:
-        """The widget's own style (cached: computing it walks the DOM, and lines are drawn often)."""
-        if self._base is None:
-            self._base = self.rich_style
-        return self._base
-
-    def notify_style_update(self) -> None:
-        self._base = None
+    def forget_drawing(self) -> None:
         self._forget_all()
         self._bar_styles.clear()
-        super().notify_style_update()
 
     def watch_robot_state(self, old: int | None, new: int | None) -> None:
         shown, origin = self._layout_for(new)
@@ -383,9 +375,6 @@ class HeatmapView(Widget):
         return Region(x + (c - c0) * cw, y + 1 + (r - r0) * ch, cw, ch)
 
     # -- drawing ----------------------------------------------------------
-    def _style(self, name: str) -> Style:
-        return self.get_component_rich_style(name, partial=True)
-
     def _cell(self, state: int, row: int) -> list[Segment]:
         key = (state, row, state == self.robot_state)
         segs = self._cells.get(key)

@@ -11,6 +11,8 @@ from textual.reactive import reactive
 from textual.strip import Strip
 from textual.widget import Widget
 
+from .line_styles import LineStyles
+
 
 def first_line(text: str, width: int) -> str:
     """What fits of `text` on one line of `width` cells, broken between words as wrapping text does."""
@@ -66,7 +68,7 @@ class StatusInfo:
         return " │ ".join(parts)
 
 
-class StatusBar(Widget):
+class StatusBar(LineStyles, Widget):
     """Shows a StatusInfo; repaints only when the shown text changes.
 
     Drawn with the line API: the clock changes the text every second or so,
@@ -83,9 +85,8 @@ class StatusBar(Widget):
         if old.text() != new.text():
             self.refresh()
 
-    def notify_style_update(self) -> None:
-        self._strip = None  # a theme change
-        super().notify_style_update()
+    def forget_drawing(self) -> None:
+        self._strip = None
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
@@ -93,7 +94,7 @@ class StatusBar(Widget):
         cached = self._strip
         if y == 0 and cached is not None and cached[:2] == (text, width):
             return cached[2]
-        base = self.rich_style
+        base = self._base_style()
         shown = first_line(text, width)
         fill = Style(bgcolor=base.bgcolor)  # blank cells carry the background only, as rendered text pads
         strip = Strip([Segment(shown, base)] if shown else []).crop(0, width).adjust_cell_length(width, fill)
