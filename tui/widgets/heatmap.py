@@ -78,7 +78,7 @@ def shown_headings(maps: int, heading: int) -> tuple[int, ...]:
     return (heading,)
 
 
-class MapSlot(Widget):
+class MapSlot(LineStyles, Widget):
     """One map's rectangle of a HeatmapView: it shows that part of the view's lines.
 
     Textual re-sends a changed line of a widget from the widget's left edge,

@@ -1,20 +1,37 @@
 """What every line-API widget of the supervision screen needs of its styles.
 
 `render_line` runs for every changed line at every robot step, and asking a
-widget for its own style walks the DOM. `LineStyles` keeps that style until
-the theme changes, and then lets the widget drop whatever it drew with the
-old colours (`forget_drawing`).
+widget for a style walks the DOM: Textual forgets a widget's component
+styles at every `refresh()`, and working one out again took about 50 us here,
+several times per changed line. `LineStyles` keeps the widget's own style and
+its component styles until the styles they come from change, and then lets
+the widget drop whatever it drew with the old colours (`forget_drawing`).
+
+Textual also asks every visible widget for all of its lines at every frame
+(its compositor crops to the changed lines afterwards), through a general
+path that works out the widget's colours, borders and padding again each
+time: about 0.1 ms a widget here, a dozen widgets per robot step. A widget
+with none of those (no border, padding, outline, tint or transparency, which
+is how these widgets are styled) only needs its own lines, so `render_lines`
+hands them over directly; any other styling takes Textual's own path.
 """
 
 from __future__ import annotations
 
 from rich.style import Style
+from textual.geometry import Region, Spacing
+from textual.strip import Strip
+
+_NO_GUTTER = Spacing(0, 0, 0, 0)
 
 
 class LineStyles:
-    """Mixin (before `Widget`): the widget's own style, cached; component styles by name."""
+    """Mixin (before `Widget`): the widget's own style, cached; component styles by name, cached."""
 
     _base: Style | None = None
+    _named: dict | None = None
+    _colours: tuple | None = None
+    _shown_lines: tuple | None = None
 
     def _base_style(self) -> Style:
         """The widget's own style (cached until the theme changes)."""
@@ -23,12 +40,80 @@ class LineStyles:
         return self._base
 
     def _style(self, name: str, partial: bool = True) -> Style:
-        return self.get_component_rich_style(name, partial=partial)
+        """The rich style of component class `name`, kept while its rules are the same.
+
+        Textual builds a new styles object for a component class whenever it
+        applies the stylesheet to the widget (a theme change, a class added),
+        so the object it holds is what a kept style is checked against.
+        """
+        source = getattr(self, "_component_styles", {}).get(name)
+        named = self._named
+        if named is None:
+            named = self._named = {}
+        key = (name, partial)
+        kept = named.get(key)
+        if kept is not None and kept[0] is source and source is not None:
+            return kept[1]
+        style = self.get_component_rich_style(name, partial=partial)
+        named[key] = (source, style)
+        return style
 
     def forget_drawing(self) -> None:
         """Drop cached lines and segments: they carry the old theme's colours."""
 
+    def _plain(self) -> bool:
+        """True when the widget's styles add nothing around or over its lines."""
+        styles = self.styles
+        if self.BLANK or styles.gutter != _NO_GUTTER or styles.tint.a:
+            return False
+        if self.auto_links and self.hover_style._link_id:
+            return False  # a link under the mouse: Textual highlights it
+        if styles.text_opacity != 1.0 or any(edge for edge, _ in styles.outline):
+            return False
+        if styles.has_rule("hatch") and styles.hatch != "none":
+            return False
+        colours = self._colours
+        if colours is None:
+            base_background, background = self.background_colors
+            inner = Style(bgcolor=(base_background + background).rich_color)
+            colours = self._colours = (background, inner, self.opacity)
+        return colours[2] == 1.0
+
+    def render_lines(self, crop: Region) -> list[Strip]:
+        if not self._plain():
+            return super().render_lines(crop)
+        background, inner, _ = self._colours
+        width = self.size.width
+        filters = tuple(self.get_line_filters())
+        shown = self._shown_lines
+        if shown is None or shown[0] != (width, filters):
+            shown = self._shown_lines = ((width, filters), {})
+        kept = shown[1]
+        render_line = self.render_line
+        strips = []
+        for y in crop.line_range:
+            strip = render_line(y)
+            # The same line as last frame: what was shown for it then still holds.
+            last = kept.get(y)
+            if last is not None and last[0] is strip:
+                strips.append(last[1])
+                continue
+            out = strip
+            if out.cell_length != width:
+                out = out.adjust_cell_length(width, inner)
+            for line_filter in filters:
+                out = out.apply_filter(line_filter, background)
+            kept[y] = (strip, out)
+            strips.append(out)
+        if crop.column_span != (0, width):
+            x1, x2 = crop.column_span
+            strips = [strip.crop(x1, x2) for strip in strips]
+        return strips
+
     def notify_style_update(self) -> None:
         self._base = None
+        self._named = None
+        self._colours = None
+        self._shown_lines = None
         self.forget_drawing()
         super().notify_style_update()

@@ -68,6 +68,11 @@ class StatusInfo:
         return " │ ".join(parts)
 
 
+PAD = 1
+"""Blank cells on each side of the text. Drawn here rather than as CSS padding, so the bar
+takes the direct path of `LineStyles.render_lines`."""
+
+
 class StatusBar(LineStyles, Widget):
     """Shows a StatusInfo; repaints only when the shown text changes.
 
@@ -95,9 +100,12 @@ class StatusBar(LineStyles, Widget):
         if y == 0 and cached is not None and cached[:2] == (text, width):
             return cached[2]
         base = self._base_style()
-        shown = first_line(text, width)
+        inner = max(0, width - 2 * PAD)
+        shown = first_line(text, inner)
         fill = Style(bgcolor=base.bgcolor)  # blank cells carry the background only, as rendered text pads
-        strip = Strip([Segment(shown, base)] if shown else []).crop(0, width).adjust_cell_length(width, fill)
+        body = Strip([Segment(shown, base)] if shown else []).crop(0, inner).adjust_cell_length(inner, fill)
+        pad = [Segment(" " * PAD, fill)] if width >= 2 * PAD else []
+        strip = Strip([*pad, *body, *pad]).adjust_cell_length(width, fill)
         if y == 0:
             self._strip = (text, width, strip)
         return strip

@@ -39,7 +39,6 @@ from typing import Any, Callable
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Container, Vertical
 from textual.message import Message
 from textual.widget import Widget
 from textual.widgets import Static
@@ -49,6 +48,7 @@ from .grid import GridView
 from .heatmap import N_MAPS, HeatmapView
 from .sizing import Plan, minimum_size, plan
 from .status import StatusBar, StatusInfo
+from .still_lines import Panel, Panels, StillLines
 from core.sim.trigger import DEFAULT_FRACTION
 
 WIDGETS_TCSS = Path(__file__).with_name("widgets.tcss")
@@ -59,7 +59,7 @@ ACTION_INDEX = {"L": 0, "R": 1, "F": 2}
 STATUS_LINES = 1
 
 
-class SupervisionView(Widget, can_focus=True):
+class SupervisionView(StillLines, Widget, can_focus=True):
     """Robot grid, confidence heatmaps, card board and status bar."""
 
     BINDINGS = [
@@ -143,15 +143,15 @@ class SupervisionView(Widget, can_focus=True):
 
     def compose(self) -> ComposeResult:
         yield Static("", id="too-small")
-        with Container(id="panels"):
-            with Vertical(id="grid-panel", classes="panel") as panel:
+        with Panels(id="panels"):
+            with Panel(id="grid-panel", classes="panel") as panel:
                 panel.border_title = "robot"
                 yield GridView(self.policy.layout, self.engine.env, mono=self.mono, id="grid")
             if self.show_heatmap:
-                with Vertical(id="heat-panel", classes="panel") as panel:
+                with Panel(id="heat-panel", classes="panel") as panel:
                     panel.border_title = "confidence by heading"
                     yield HeatmapView(self.policy, self.metric, self.fraction, mono=self.mono, id="heatmap")
-            with Vertical(id="card-panel", classes="panel") as panel:
+            with Panel(id="card-panel", classes="panel") as panel:
                 panel.border_title = "cards"
                 yield CardBoard(self.cards, self.clock, interactive=not self.readonly, id="cards")
         yield StatusBar(id="status")
