@@ -281,7 +281,7 @@ class CardBoard(LineStyles, Widget):
         return segs
 
     def render_line(self, y: int) -> Strip:
-        width = self.size.width
+        width = self.line_width()
         cached = self._lines.get(y)
         if cached is not None and cached.cell_length == width:
             return cached

@@ -222,7 +222,7 @@ class GridView(LineStyles, Widget):
         return left + ("┄" if more else fill) * (self.window[1] * self.scale[0]) + right
 
     def render_line(self, y: int) -> Strip:
-        width = self.size.width
+        width = self.line_width()
         cached = self._lines.get(y)
         if cached is not None and cached.cell_length == width:
             return cached

@@ -527,10 +527,14 @@ class HeatmapView(LineStyles, Widget):
 
     def render_line(self, y: int) -> Strip:
         # The maps are drawn by their slots on top; this widget draws the gaps and the legend.
-        width = self.size.width
+        width = self.line_width()
         if y >= self._blocks() * self.block_height:
             return self._legend_line(y - self._blocks() * self.block_height, width)
-        return Strip.blank(width, self._base_style())
+        key = ("gap", width)
+        gap = self._lines.get(key)
+        if gap is None:
+            gap = self._lines[key] = Strip.blank(width, self._base_style())
+        return gap
 
     def line_text(self) -> list[str]:
         """The whole map as plain text, a line a row (tests and screenshots)."""

@@ -1,4 +1,4 @@
-"""What every line-API widget of the supervision screen needs of its styles.
+"""What every line-API widget of the supervision screen shares: its styles kept, its lines handed over directly.
 
 `render_line` runs for every changed line at every robot step, and asking a
 widget for a style walks the DOM: Textual forgets a widget's component
@@ -26,12 +26,22 @@ _NO_GUTTER = Spacing(0, 0, 0, 0)
 
 
 class LineStyles:
-    """Mixin (before `Widget`): the widget's own style, cached; component styles by name, cached."""
+    """Mixin (before `Widget`): the widget's own and component styles, cached; its lines straight to the compositor."""
 
     _base: Style | None = None
     _named: dict | None = None
     _colours: tuple | None = None
     _shown_lines: tuple | None = None
+    _frame_width: int | None = None
+
+    def line_width(self) -> int:
+        """The width of the lines being drawn: known while `render_lines` runs, else asked of Textual.
+
+        Asking Textual for a widget's size looks the widget up on its screen;
+        `render_line` wants it for every line of every frame.
+        """
+        width = self._frame_width
+        return self.size.width if width is None else width
 
     def _base_style(self) -> Style:
         """The widget's own style (cached until the theme changes)."""
@@ -91,20 +101,24 @@ class LineStyles:
         kept = shown[1]
         render_line = self.render_line
         strips = []
-        for y in crop.line_range:
-            strip = render_line(y)
-            # The same line as last frame: what was shown for it then still holds.
-            last = kept.get(y)
-            if last is not None and last[0] is strip:
-                strips.append(last[1])
-                continue
-            out = strip
-            if out.cell_length != width:
-                out = out.adjust_cell_length(width, inner)
-            for line_filter in filters:
-                out = out.apply_filter(line_filter, background)
-            kept[y] = (strip, out)
-            strips.append(out)
+        self._frame_width = width
+        try:
+            for y in crop.line_range:
+                strip = render_line(y)
+                # The same line as last frame: what was shown for it then still holds.
+                last = kept.get(y)
+                if last is not None and last[0] is strip:
+                    strips.append(last[1])
+                    continue
+                out = strip
+                if out.cell_length != width:
+                    out = out.adjust_cell_length(width, inner)
+                for line_filter in filters:
+                    out = out.apply_filter(line_filter, background)
+                kept[y] = (strip, out)
+                strips.append(out)
+        finally:
+            self._frame_width = None
         if crop.column_span != (0, width):
             x1, x2 = crop.column_span
             strips = [strip.crop(x1, x2) for strip in strips]

@@ -94,7 +94,7 @@ class StatusBar(LineStyles, Widget):
         self._strip = None
 
     def render_line(self, y: int) -> Strip:
-        width = self.size.width
+        width = self.line_width()
         text = self.info.text() if y == 0 else ""
         cached = self._strip
         if y == 0 and cached is not None and cached[:2] == (text, width):
