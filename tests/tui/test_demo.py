@@ -12,24 +12,16 @@ from tui.cli import main
 from tui.demo_app import DemoApp
 from tui.widgets import HeatmapView
 
+from demo_helpers import demo_view
+
 SIZE = (160, 50)
 TINY = Settings(train=TrainConfig(episodes=60))
-
-
-async def ready(app, pilot):
-    """Wait until the policy is in and the supervision view is mounted."""
-    for _ in range(200):
-        await pilot.pause(0.02)
-        if app.view is not None and app.view.is_mounted:
-            await pilot.pause()
-            return app.view
-    raise AssertionError("the demo never showed the supervision view")
 
 
 async def test_key_routing_robot_keys_vs_card_keys(policy, layout):
     app = DemoApp(layout, policy=policy, controller="teleop", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot)
         cards = view.cards
         state = app.engine.state
         await pilot.press("d", "s", "a", "w", "d", "enter")
@@ -43,7 +35,7 @@ async def test_key_routing_robot_keys_vs_card_keys(policy, layout):
 async def test_space_hands_over_under_the_human_controller(policy, layout):
     app = DemoApp(layout, policy=policy, controller="human", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot)
         app.step()
         assert app.engine.stats.robot_actions == 1 and app.engine.in_control == "robot"
         await pilot.press("space")
@@ -72,7 +64,7 @@ async def test_alarm_goes_through_the_app_alarm_method(policy, layout, monkeypat
     monkeypatch.setattr(DemoApp, "alarm", spy)
     app = DemoApp(layout, policy=policy, controller="robot", fraction=0.9, autoplay=False, alarm_beeps=3)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot)
         for _ in range(200):
             if app.engine.alarm_active:
                 break
@@ -94,7 +86,7 @@ async def test_alarm_goes_through_the_app_alarm_method(policy, layout, monkeypat
 async def test_metric_switch_and_fraction_keys(policy, layout):
     app = DemoApp(layout, policy=policy, controller="robot", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot)
         heat = app.query_one(HeatmapView)
         before = heat.line_text()
         await pilot.press("m")
@@ -112,7 +104,7 @@ async def test_metric_switch_and_fraction_keys(policy, layout):
 async def test_pause_and_single_step(policy, layout):
     app = DemoApp(layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot)
         assert app.paused
         ticks = app.engine.stats.ticks
         await pilot.press("n", "full_stop")
@@ -124,14 +116,14 @@ async def test_trains_with_progress_then_loads_from_cache(layout, tmp_path):
     cache = tmp_path / "c"
     app = DemoApp(layout, seed=1, settings=TINY, controller="autonomous", autoplay=False, cache_dir=cache)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot)
         first = app.policy
     files = list(cache.glob("*.npz"))
     assert len(files) == 1
     mtime = files[0].stat().st_mtime_ns
     app2 = DemoApp(layout, seed=1, settings=TINY, controller="autonomous", autoplay=False, cache_dir=cache)
     async with app2.run_test(size=SIZE) as pilot:
-        await ready(app2, pilot)
+        await demo_view(pilot)
         assert app2.policy.sha256 == first.sha256
         assert np.array_equal(app2.policy.actions, first.actions)
     assert files[0].stat().st_mtime_ns == mtime
@@ -140,7 +132,7 @@ async def test_trains_with_progress_then_loads_from_cache(layout, tmp_path):
 async def test_too_small_terminal(policy, layout):
     app = DemoApp(layout, policy=policy, controller="teleop", autoplay=False)
     async with app.run_test(size=(60, 20)) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot)
         assert view.too_small
         assert "terminal too small: need at least" in str(view.query_one("#too-small").render())
         # Keys do nothing unseen: no robot action, no card flip, until the terminal grows.
@@ -193,7 +185,7 @@ def test_bad_policy_file(tmp_path, capsys):
 async def test_space_is_offered_only_where_it_hands_over(policy, layout, controller, offered):
     app = DemoApp(layout, policy=policy, controller=controller, autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot)
         shown = {b.binding.action for b in app.screen.active_bindings.values() if b.enabled}
         assert ("toggle" in shown) is offered
         before = app.engine.in_control

@@ -8,17 +8,10 @@ from core.study.controllers.robot import unconfident_mask
 from tui.demo_app import DemoApp
 from tui.widgets.heatmap import confidence_levels
 
+from demo_helpers import demo_view
+
 SIZE = (160, 50)
 KEYS = ("left", "right", "up")  # L, R, F
-
-
-async def ready(app, pilot):
-    for _ in range(3000):  # a generous deadline, not a fixed wait
-        if app.view is not None and app.view.is_mounted:
-            await pilot.pause()
-            return app.view
-        await pilot.pause(0.01)
-    raise AssertionError("the demo never showed the supervision view")
 
 
 async def learned(app, pilot):
@@ -47,7 +40,7 @@ async def drive_at(app, pilot, states):
 async def test_u_learns_from_driving_and_updates_the_maps_in_place(policy, layout):
     app = DemoApp(layout, policy=policy, controller="human", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot, tries=3000, every=0.01)
         heat = view.heatmap
         await pilot.press("space")
         states = wrong_states(policy, 4)
@@ -83,7 +76,7 @@ async def test_u_learns_from_driving_and_updates_the_maps_in_place(policy, layou
 async def test_repeated_presses_learn_only_the_new_actions(policy, layout):
     app = DemoApp(layout, policy=policy, controller="human", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        await ready(app, pilot)
+        await demo_view(pilot, tries=3000, every=0.01)
         await pilot.press("space")
         first, second = wrong_states(policy, 3)[:2], wrong_states(policy, 3)[2:]
         await drive_at(app, pilot, first)
@@ -107,7 +100,7 @@ async def test_repeated_presses_learn_only_the_new_actions(policy, layout):
 async def test_u_retunes_the_robot_initiated_trigger(policy, layout):
     app = DemoApp(layout, policy=policy, controller="robot", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot, tries=3000, every=0.01)
         flagged = np.flatnonzero(app.engine.controller.unconfident & policy.evaluable)
         answered = []
         for s in flagged[:6]:
@@ -135,7 +128,7 @@ async def test_u_retunes_the_robot_initiated_trigger(policy, layout):
 async def test_u_with_nothing_to_learn_changes_nothing(policy, layout):
     app = DemoApp(layout, policy=policy, controller="robot", autoplay=False)
     async with app.run_test(size=SIZE) as pilot:
-        view = await ready(app, pilot)
+        view = await demo_view(pilot, tries=3000, every=0.01)
         levels = view.heatmap.levels
         await pilot.press("u")
         await pilot.pause()

@@ -19,6 +19,8 @@ from tui.themes import THEME_NAMES
 from tui.widgets.line_styles import LineStyles
 from tui.widgets.still_lines import StillLines
 
+from demo_helpers import demo_view
+
 
 def _cells(strips) -> list[list[tuple]]:
     return [[(ch, seg.style) for seg in strip for ch in seg.text] for strip in strips]
@@ -48,15 +50,11 @@ def _assert_same(app) -> int:
 
 
 async def _ready(pilot, steps: int = 5):
-    app = pilot.app
-    for _ in range(200):
-        await pilot.pause(0.02)
-        if app.view is not None and app.view.is_mounted:
-            break
+    view = await demo_view(pilot)
     for _ in range(steps):
-        app.step()
+        pilot.app.step()
         await pilot.pause()
-    return app.view
+    return view
 
 
 @pytest.mark.parametrize("size", [(80, 24), (160, 50)])

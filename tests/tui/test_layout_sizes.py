@@ -13,6 +13,8 @@ from tui.screen_use import content_share
 from tui.widgets import CardBoard, GridView, HeatmapView, StatusBar
 from tui.widgets.sizing import ARRANGEMENTS, cards_size, grid_size, heat_size, panels_size, plan
 
+from demo_helpers import demo_view
+
 SIZES = [(80, 24), (100, 30), (120, 40), (160, 50), (200, 60), (250, 70)]
 DEMO_CHROME = 3
 """Rows the demo adds around the panels: header, footer, status line."""
@@ -83,16 +85,6 @@ def test_without_heatmap_the_maze_and_cards_share_the_screen():
 
 # ---- the running demo ----------------------------------------------------------------------
 
-async def _ready(pilot):
-    app = pilot.app
-    for _ in range(200):
-        await pilot.pause(0.02)
-        if app.view is not None and app.view.is_mounted:
-            break
-    await pilot.pause()
-    return app.view
-
-
 def _inside(widget, size):
     r = widget.region
     return r.width > 0 and r.height > 0 and r.right <= size[0] and r.bottom <= size[1]
@@ -101,7 +93,7 @@ def _inside(widget, size):
 async def test_a_running_demo_resized_through_the_sizes_keeps_moving_and_shows_every_panel(policy):
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(80, 24)) as pilot:
-        view = await _ready(pilot)
+        view = await demo_view(pilot)
         poses = {app.engine.pose}
         for size in [(80, 24), (120, 40), (160, 50), (200, 60), (80, 24), (250, 70)]:
             await pilot.resize_terminal(*size)
@@ -129,7 +121,7 @@ async def test_a_running_demo_resized_through_the_sizes_keeps_moving_and_shows_e
 async def test_the_compact_layout_shows_the_robots_heading_and_h_pins_another(policy):
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(80, 24)) as pilot:
-        view = await _ready(pilot)
+        view = await demo_view(pilot)
         heat = view.heatmap
         heading = app.engine.pose[2]
         assert heat.maps == 1 and heat.headings == (heading,)
@@ -150,7 +142,7 @@ async def test_a_scrolling_window_follows_the_robot_on_a_big_maze(tmp_path):
     policy = _maze_policy(tmp_path, 32, 32)
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(80, 24)) as pilot:
-        view = await _ready(pilot)
+        view = await demo_view(pilot)
         grid = view.grid
         assert grid.scrolls and not view.too_small
         for _ in range(60):
@@ -167,7 +159,7 @@ async def test_a_scrolling_window_follows_the_robot_on_a_big_maze(tmp_path):
 async def test_a_fifth_of_the_screen_carries_content(policy, size):
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=size) as pilot:
-        await _ready(pilot)
+        await demo_view(pilot)
         assert content_share(app) >= 0.20
         # No panel is mostly blank: each panel's widget covers most of its panel's inside.
         view = app.view
@@ -181,7 +173,7 @@ async def test_large_10x20_at_every_size(policy):
     large = train_policy(load_named_layout("large-10x20"), 0, Settings(train=TrainConfig(episodes=20)))
     app = DemoApp(large.layout, policy=large, controller="autonomous", autoplay=False)
     async with app.run_test(size=(80, 24)) as pilot:
-        view = await _ready(pilot)
+        view = await demo_view(pilot)
         for size in SIZES:
             await pilot.resize_terminal(*size)
             await pilot.pause()

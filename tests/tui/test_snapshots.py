@@ -14,17 +14,14 @@ from tui.demo_app import DemoApp
 from tui.screens.round import RoundScreen
 from tui.study_app import StudyApp
 
+from demo_helpers import demo_view
 from study_helpers import FakeClock, to_practice, wait_for
 
 
 async def _settle(pilot):
-    app = pilot.app
-    for _ in range(200):
-        await pilot.pause(0.02)
-        if app.view is not None and app.view.is_mounted:
-            break
+    await demo_view(pilot)
     for _ in range(4):
-        app.step()
+        pilot.app.step()
     await pilot.pause()
 
 

@@ -14,6 +14,8 @@ from tui.demo_app import DemoApp
 from tui.themes import DARK_VARIABLES, N_LEVELS, THEMES
 from tui.widgets.heatmap import FLAGGED
 
+from demo_helpers import demo_view
+
 # ---- colour science for the checks: sRGB -> CIELAB, and the Machado et al. (2009) simulations
 # of full dichromacy (the matrices of their paper, severity 1.0).
 DEUTAN = np.array([[0.367322, 0.860646, -0.227968], [0.280085, 0.672501, 0.047413], [-0.011820, 0.042940, 0.968881]])
@@ -66,16 +68,6 @@ def policy():
     return train_policy(load_layout(default_layout_path()), 3, Settings(train=TrainConfig(episodes=60)))
 
 
-async def _ready(pilot):
-    app = pilot.app
-    for _ in range(200):
-        await pilot.pause(0.02)
-        if app.view is not None and app.view.is_mounted:
-            break
-    await pilot.pause()
-    return app.view
-
-
 def _first_state(heat, level):
     return next(s for s, lv in enumerate(heat.levels) if lv == level)
 
@@ -85,7 +77,7 @@ async def test_the_maps_take_their_colours_from_the_theme(policy, theme, tmp_pat
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path))
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False, theme=theme)
     async with app.run_test(size=(160, 50)) as pilot:
-        heat = (await _ready(pilot)).heatmap
+        heat = (await demo_view(pilot)).heatmap
         variables = next(t for t in THEMES if t.name == theme).variables
         for level in (0, N_LEVELS - 1, FLAGGED):
             state = _first_state(heat, level)
@@ -99,7 +91,7 @@ async def test_switching_the_theme_redraws_the_maps(policy, tmp_path, monkeypatc
     monkeypatch.setenv("HANDOVER_CACHE", str(tmp_path))
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(160, 50)) as pilot:
-        heat = (await _ready(pilot)).heatmap
+        heat = (await demo_view(pilot)).heatmap
         before = heat.map_line(0, 1)
         app.theme = "handover-contrast"
         await pilot.pause()
@@ -116,7 +108,7 @@ async def test_no_colour_keeps_the_glyph_shades_and_the_flag_glyph(policy, tmp_p
     monkeypatch.setenv("NO_COLOR", "1")
     app = DemoApp(policy.layout, policy=policy, controller="autonomous", autoplay=False)
     async with app.run_test(size=(160, 50)) as pilot:
-        view = await _ready(pilot)
+        view = await demo_view(pilot)
         assert app.mono and view.heatmap.mono and view.grid.mono
         text = "\n".join(view.heatmap.line_text())
         assert {"░", "▒", "▓", "█"} <= set(text) and "!" in text and "##" in text
