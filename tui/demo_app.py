@@ -45,6 +45,7 @@ from core.study.round import RoundConfig, RoundEngine
 from .lifecycle import PROCESS, SignalExit
 from .safe import markup
 from .themes import ThemedApp
+from .widgets.footer import SteadyFooter
 from .widgets.supervision import SupervisionView
 
 FRACTION_STEP = 0.05
@@ -149,7 +150,7 @@ class DemoApp(SignalExit, ThemedApp, App[int]):
                                 id="loading-title", markup=False)
                     yield Label("cached after the first run", classes="hint")
                     yield ProgressBar(total=self.settings.train.episodes, show_eta=False, id="progress")
-        yield Footer(compact=True, show_command_palette=False)
+        yield SteadyFooter(compact=True, show_command_palette=False)
 
     def on_mount(self) -> None:
         self.hook_signals()

@@ -27,7 +27,7 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Container
 from textual.css.query import NoMatches
-from textual.widgets import Footer, Header, Static
+from textual.widgets import Header, Static
 
 from core.errors import excerpt
 from core.study.replay import RoundReplay, describe_event
@@ -35,6 +35,7 @@ from core.study.replay_log import SessionReplay
 
 from .lifecycle import SignalExit
 from .themes import ThemedApp
+from .widgets.footer import SteadyFooter
 from .widgets.status import clock_text
 from .widgets.supervision import WIDGETS_TCSS, SupervisionView
 
@@ -128,7 +129,7 @@ class ReplayApp(SignalExit, ThemedApp, App[int]):
             self.view = self._make_view()
             yield self.view
         yield Static("", id="event-line", markup=False)
-        yield Footer(compact=True)
+        yield SteadyFooter(compact=True)
 
     def _make_view(self) -> SupervisionView:
         policy = self.policy if self.policy is not None else LayoutOnly(self.session.layout)

@@ -23,7 +23,7 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Container
 from textual.css.query import NoMatches
-from textual.widgets import DataTable, Footer, Header, Static
+from textual.widgets import DataTable, Header, Static
 
 from core.analysis.live import FolderWatch, LiveRow, LiveSession, last_write_text, open_on
 from core.errors import excerpt
@@ -32,6 +32,7 @@ from core.study.replay import describe_event
 from .lifecycle import SignalExit
 from .replay_app import LayoutOnly
 from .themes import ThemedApp
+from .widgets.footer import SteadyFooter
 from .widgets.status import clock_text
 from .widgets.supervision import WIDGETS_TCSS, SupervisionView
 
@@ -118,7 +119,7 @@ class WatchApp(SignalExit, ThemedApp, App[int]):
         with Container(id="main"):
             yield Static("", id="placeholder", markup=False)
         yield Static("", id="event-line", markup=False)
-        yield Footer()
+        yield SteadyFooter()
 
     async def on_mount(self) -> None:
         self.hook_signals()

@@ -6,9 +6,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Center, Vertical
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widgets import DataTable, Static
 
 from ..safe import plain
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._size import SizeGuard
 
@@ -68,7 +69,7 @@ class EndScreen(SizeGuard, Screen[None]):
                     markup=False,  # a path is shown as written, never read as markup
                 )
                 yield Static("Press q to quit.", classes="hint")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def on_mount(self) -> None:

@@ -13,10 +13,11 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import Button, Footer, Label, RadioButton, RadioSet, Static, TextArea
+from textual.widgets import Button, Label, RadioButton, RadioSet, Static, TextArea
 
 from core.study.surveys import AGE_RANGES, FINAL_QUESTIONS, GAMING, free_text_problem, validate_final_survey
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._buttons import MouseButton
 from ._size import SizeGuard
@@ -89,7 +90,7 @@ class FinalSurveyScreen(SizeGuard, Screen[dict]):
             with Horizontal(classes="survey-actions"):
                 yield Static("", id="final-message", classes="survey-message")
                 yield MouseButton("Submit (Ctrl+S)", id="final-submit", variant="primary")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def on_mount(self) -> None:

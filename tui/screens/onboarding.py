@@ -17,8 +17,9 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Center, Vertical
 from textual.screen import Screen
-from textual.widgets import Button, Footer, Static
+from textual.widgets import Button, Static
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._buttons import MouseButton
 from ._size import SizeGuard
@@ -108,7 +109,7 @@ class OnboardingScreen(SizeGuard, Screen[bool]):
                 yield Static("", id="onboarding-page")
                 yield Static("", id="onboarding-progress", classes="hint")
                 yield MouseButton("Next", id="onboarding-next", variant="primary")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def on_mount(self) -> None:

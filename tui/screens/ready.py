@@ -10,8 +10,9 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Center, Vertical
 from textual.screen import Screen
-from textual.widgets import Footer, Static
+from textual.widgets import Static
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._size import SizeGuard
 from .onboarding import CONDITION_TITLE
@@ -41,7 +42,7 @@ class ReadyScreen(SizeGuard, Screen[bool]):
                     f"card game at the same time.\n\n{hint}\nCards: click, or w a s d and Enter."
                 )
                 yield Static("Press Enter when you are ready: the round's clock starts then.", classes="hint")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def action_begin(self) -> None:

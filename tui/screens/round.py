@@ -31,13 +31,14 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import Footer, Static
+from textual.widgets import Static
 
 from core.sim.trigger import DEFAULT_FRACTION
 from core.study.clock import T_DIGITS, clock_anchor
 
 from .. import terminal_timing
 from ..widgets import SupervisionView
+from ..widgets.footer import SteadyFooter
 
 SHOWN_TYPES = frozenset({"round_start", "spawn", "robot_action", "human_action", "take_control", "return_control",
                          "alarm", "resume", "target_found", "trap"})
@@ -116,7 +117,7 @@ class RoundScreen(Screen[RoundResult]):
         self._banner_shown = (self._banner_text(), False)
         yield Static(self._banner_shown[0], id="round-banner")
         yield self._make_view()
-        yield Footer(compact=True)
+        yield SteadyFooter(compact=True)
 
     def _make_view(self) -> SupervisionView:
         view = SupervisionView(

@@ -7,8 +7,9 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Center, Vertical
 from textual.screen import Screen
-from textual.widgets import Button, Footer, Static
+from textual.widgets import Button, Static
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._buttons import MouseButton
 from ._size import SizeGuard
@@ -78,7 +79,7 @@ class StartScreen(SizeGuard, Screen[bool]):
                 yield Static("Press Enter (or the button) when the participant is ready.", classes="hint")
                 yield Static(experimenter_keys_text(), id="start-keys", classes="hint")
                 yield MouseButton("Begin", id="begin", variant="primary", disabled=True)
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def set_status(self, text: str, ready: bool) -> None:

@@ -19,10 +19,11 @@ from textual.message import Message
 from textual.reactive import reactive
 from textual.screen import Screen
 from textual.widget import Widget
-from textual.widgets import Button, Footer, Label, Static
+from textual.widgets import Button, Label, Static
 
 from core.study.surveys import SUS_ANCHORS, SUS_ITEMS, sus_score
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._buttons import MouseButton
 from ._size import SizeGuard
@@ -134,7 +135,7 @@ class SusScreen(SizeGuard, Screen[dict]):
                 yield Static("Score: -", id="sus-score", classes="survey-score")
                 yield Static("", id="sus-message", classes="survey-message")
                 yield MouseButton("Submit (Ctrl+S)", id="sus-submit", variant="primary")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def answers(self) -> list[int | None]:

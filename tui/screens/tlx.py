@@ -18,10 +18,11 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.validation import Integer
 from textual.widget import Widget
-from textual.widgets import Button, Footer, Input, Label, Static
+from textual.widgets import Button, Input, Label, Static
 
 from core.study.surveys import TLX_QUESTIONS, TLX_SCALES, tlx_score
 
+from ..widgets.footer import SteadyFooter
 from ..widgets.too_small import TooSmall
 from ._buttons import MouseButton
 from ._size import SizeGuard
@@ -151,7 +152,7 @@ class TlxScreen(SizeGuard, Screen[dict]):
                 yield Static("Score: -", id="tlx-score", classes="survey-score")
                 yield Static("", id="tlx-message", classes="survey-message")
                 yield MouseButton("Submit (Ctrl+S)", id="tlx-submit", variant="primary")
-        yield Footer()
+        yield SteadyFooter()
         yield TooSmall(id="screen-too-small")
 
     def values(self) -> dict[str, int | None]:
