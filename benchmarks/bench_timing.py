@@ -77,6 +77,10 @@ NAV_TIMEOUT_S = 240.0
 """Guard against a session that hangs while getting to its round (not a measurement)."""
 
 
+HARNESS_SWITCH_S = 0.0002
+"""This process's thread switch interval (see main)."""
+
+
 def now_ns() -> int:
     return time.monotonic_ns()
 
@@ -552,6 +556,10 @@ def main(argv: list[str] | None = None) -> int:
     if sys.platform != "linux":
         print("bench_timing: needs Linux pseudo-terminals and /proc", file=sys.stderr)
         return 2
+    # This process is the instrument: each of its reader threads stamps a read once it holds the interpreter lock
+    # again, which another thread (a player, a journal being parsed) may keep for Python's switch interval (5 ms
+    # by default); 0.2 ms bounds what the harness adds to every figure.
+    sys.setswitchinterval(HARNESS_SWITCH_S)
     counts = [1, 4] if args.quick else [int(x) for x in args.sessions.split(",")]
     round_s = 15.0 if args.quick else args.round_s
     cols, rows = (int(v) for v in args.size.lower().split("x"))

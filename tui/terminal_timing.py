@@ -51,6 +51,12 @@ MAX_QUEUED_WRITES = 30
 """Writes waiting for the terminal before the app blocks (Textual's own bound: a slow terminal slows the app
 instead of filling its memory)."""
 
+SWITCH_INTERVAL_S = 0.0005
+"""Python's thread switch interval while a stamping driver runs (Python's default: 5 ms). The input and
+output threads take their stamps only once they hold the interpreter lock again after their read or write
+returned; with the default, a frame being drawn on the event loop could keep them waiting, and their stamps
+late, by up to 5 ms."""
+
 Stamped = Callable[[float], None]
 """Called on the event loop with the `EVENT_CLOCK` time a write was flushed to the terminal."""
 
@@ -165,9 +171,13 @@ class StampingDriver(LinuxDriver):
         self._stamped: StampedWriter | None = None
         self._frame_waiters: list[Stamped] = []
         self._stamp_loop: asyncio.AbstractEventLoop | None = None
+        self._switch_interval: float | None = None
 
     def start_application_mode(self) -> None:
         self._stamp_loop = asyncio.get_running_loop()
+        if self._switch_interval is None:
+            self._switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
         if self._stamped is None or not self._stamped.is_alive():
             # The same file Textual's own output thread writes to (LinuxDriver draws on stderr).
             self._stamped = StampedWriter(sys.__stderr__, self._report)  # type: ignore[arg-type]
@@ -201,6 +211,9 @@ class StampingDriver(LinuxDriver):
         if self._stamped is not None:
             self._stamped.stop()
             self._stamped = None
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
 
     def _report(self, callbacks: list[Stamped], t: float) -> None:
         # On the output thread: the callbacks belong to the event loop.
