@@ -4,6 +4,7 @@ a folder of pilot sessions."""
 from __future__ import annotations
 
 import pytest
+from warm_start import warm_start
 
 from core.resources import default_layout_path
 from core.sim.budget import resolve_budget
@@ -11,6 +12,12 @@ from core.sim.config import Settings, TrainConfig
 from core.sim.layout import load_layout
 from core.sim.policyfile import train_policy
 from tui.cli import main
+
+
+def pytest_configure(config):
+    # In the process that hands tests out to the others (`pytest -n`), before they start: see warm_start.py.
+    if getattr(config, "workerinput", None) is None and config.getoption("numprocesses", None):
+        warm_start()
 
 
 @pytest.fixture(autouse=True)

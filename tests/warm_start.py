@@ -1,0 +1,50 @@
+"""What every test process would otherwise do for itself on a fresh clone: compile the numba kernels and the
+Python bytecode of the libraries the tests load.
+
+numba compiles a kernel the first time a process calls it and caches the machine code on disk; Python does the
+same with bytecode (in the suite's shared cache, `make test`). On a fresh clone the test processes start at once
+and each of them, and every command a test runs for real before the caches exist, compiles the same kernels and
+modules again: about 90 s of CPU on top of the suite's own, measured on a 2-core machine. Run once in pytest's
+controlling process before the test processes start (conftest.py), this costs about 13 s of CPU on a fresh clone
+and 3.5 s once the caches exist.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import tempfile
+
+# What the test processes and the study app import (their bytecode is compiled here, once).
+import textual.app  # noqa: F401
+
+import tui.study_app  # noqa: F401
+from tui.cli import main
+
+RUNS = (
+    # train, the oracle, every metric, the threshold rules and their rollouts
+    ["evaluate", "--envs", "2", "--episodes", "200", "--quiet", "--out", os.devnull],
+    # continued training and the human-gated supervisor's rollouts
+    ["lifelong", "--envs", "2", "--sessions", "1", "--episodes", "200", "--quiet"],
+    # the slip kernels of training, the oracle and the rollouts
+    ["evaluate", "--envs", "2", "--episodes", "200", "--quiet", "--set", "world.slip=0.1", "--out", os.devnull],
+)
+
+
+def warm_start() -> None:
+    """Run each of RUNS in this process, quietly, with a policy cache of its own (nothing of the user's)."""
+    before = os.environ.get("HANDOVER_CACHE")
+    with tempfile.TemporaryDirectory(prefix="handover-warm-") as cache:
+        os.environ["HANDOVER_CACHE"] = cache
+        try:
+            for argv in RUNS:
+                with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                    code = main(argv)
+                if code != 0:
+                    raise RuntimeError(f"warm start: handover {' '.join(argv)} exited {code}")
+        finally:
+            if before is None:
+                os.environ.pop("HANDOVER_CACHE", None)
+            else:
+                os.environ["HANDOVER_CACHE"] = before
