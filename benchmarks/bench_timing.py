@@ -14,9 +14,10 @@ app writes (stamping every read on CLOCK_MONOTONIC) and types into it
 0.25-0.6 s), half the human-initiated one (Space, three to five arrow keys
 0.3-0.6 s apart, Space, a pause); nobody types in a round's last half second. The sessions go through the start screen,
 the instructions and the practice on their own and start their rounds
-together; after round 1 each is stopped (SIGTERM) and its journal read.
-N = 1 is one robot-initiated session and then one human-initiated one, each
-alone on the host.
+together (with --stagger S: at seeded moments within S seconds); after
+round 1 each is stopped (SIGTERM) and its journal read. N = 1 is one
+robot-initiated session and then one human-initiated one, each alone on the
+host (--repeat K: K such pairs, with other draws of the participant).
 
 Printed per N (pooled over the sessions; median / p95 / max, in ms):
 - key -> stamp: a key's journal time (its round `t` on the round's clock
@@ -111,6 +112,8 @@ class Session:
     writes: list[Written] = field(default_factory=list)
     error: str = ""
     round_s: float = 60.0
+    start_delay_s: float = 0.0
+    """How long after the others' go this participant presses Enter (--stagger)."""
     last_key_ns: int = 0
     ended_ns: int = 0
     """When this side saw the round's end in the journal (keys and bells after it are the next screen's)."""
@@ -246,6 +249,8 @@ class Session:
     def play(self, go: threading.Event) -> None:
         """Start the round with the others and play it until the journal says it ended."""
         go.wait()
+        if self.start_delay_s > 0:
+            time.sleep(self.start_delay_s)
         self.press("\r")
         self.played_from = len(self.writes)
         self.wait(lambda: self._anchor() is not None, "round 1")
@@ -480,24 +485,27 @@ def prepare(root: Path, seed: int) -> Path:
     return policy
 
 
-def run(n: int, root: Path, policy: Path, round_s: float, seed: int, size: tuple[int, int]) -> Figures:
+def run(n: int, root: Path, policy: Path, round_s: float, seed: int, size: tuple[int, int],
+        stagger_s: float = 0.0, repeat: int = 1) -> Figures:
     """N sessions at once; N = 1 is a robot-initiated session and then a human-initiated one, each alone."""
     if n == 1:
         fig = Figures()
         load = os.getloadavg()
-        for part, condition in enumerate(("robot", "human")):
-            run_sessions(1, root / f"n1-{condition}", policy, round_s, seed, size, fig, first=part)
+        for k in range(repeat):
+            for part, condition in enumerate(("robot", "human")):
+                where = root / (f"n1-{condition}" + (f"-{k + 1}" if repeat > 1 else ""))
+                run_sessions(1, where, policy, round_s, seed, size, fig, first=part, draw=k)
         report(1, fig, load)
         return fig
     fig = Figures()
     load = os.getloadavg()
-    run_sessions(n, root / f"n{n}", policy, round_s, seed, size, fig)
+    run_sessions(n, root / f"n{n}", policy, round_s, seed, size, fig, stagger_s=stagger_s)
     report(n, fig, load)
     return fig
 
 
 def run_sessions(n: int, folder: Path, policy: Path, round_s: float, seed: int, size: tuple[int, int],
-                 fig: Figures, first: int = 0) -> None:
+                 fig: Figures, first: int = 0, stagger_s: float = 0.0, draw: int = 0) -> None:
     sessions = []
     for i in range(n):
         where = folder / f"s{i + 1}"
@@ -508,8 +516,13 @@ def run_sessions(n: int, folder: Path, policy: Path, round_s: float, seed: int, 
                 "--order", order, "--pilot", "--set", f"study.round_s={round_s:g}",
                 "--set", "study.alarm_beeps=1", "--set", f"study.policy={policy}"]
         env = {**os.environ, "HANDOVER_CACHE": str(policy.parent / "cache"), "TERM": "xterm-256color"}
-        sessions.append(Session(i, condition, where, argv, env, size, np.random.default_rng([seed, n, i + first]),
-                                round_s=round_s))
+        draws = np.random.default_rng([seed, n, i + first] + ([draw] if draw else []))
+        sessions.append(Session(i, condition, where, argv, env, size, draws, round_s=round_s))
+    # --stagger: each participant starts a seeded while after the first (a lab's participants never press
+    # Enter in the same millisecond); 0 starts every round together, the host's worst moment.
+    delays = np.random.default_rng([seed, n, 1_000_003]).uniform(0.0, stagger_s, size=n) if stagger_s > 0 else ()
+    for s, delay in zip(sessions, delays, strict=False):
+        s.start_delay_s = float(delay)
     go = threading.Event()
     try:
         for s in sessions:
@@ -549,6 +562,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--round-s", type=float, default=60.0, help="round length in seconds (default 60)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the policy and the participants' timing")
     parser.add_argument("--size", default="120x40", help="terminal size COLSxROWS (default 120x40)")
+    parser.add_argument("--stagger", type=float, default=0.0, metavar="S",
+                        help="start the N rounds at seeded times within S seconds (default 0: all together)")
+    parser.add_argument("--repeat", type=int, default=1, metavar="K",
+                        help="N = 1: K robot-initiated and K human-initiated sessions, one after the other (default 1)")
     parser.add_argument("--quick", action="store_true", help="a short check: N = 1 and 4, 15 s rounds")
     parser.add_argument("--keep", metavar="DIR", help="keep the sessions' folders in DIR (journals, and harness.json: "
                         "the keys written and the bells read, CLOCK_MONOTONIC ns)")
@@ -565,11 +582,13 @@ def main(argv: list[str] | None = None) -> int:
     cols, rows = (int(v) for v in args.size.lower().split("x"))
     root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-timing-"))
     root.mkdir(parents=True, exist_ok=True)
-    print(f"bench_timing: {os.cpu_count()} cores, rounds of {round_s:g} s, terminals {cols}x{rows}, seed {args.seed}")
+    together = "together" if args.stagger <= 0 else f"at seeded moments within {args.stagger:g} s"
+    print(f"bench_timing: {os.cpu_count()} cores, rounds of {round_s:g} s started {together}, terminals {cols}x{rows}, "
+          f"seed {args.seed}")
     try:
         policy = prepare(root, args.seed)
         for n in counts:
-            run(n, root, policy, round_s, args.seed, (cols, rows))
+            run(n, root, policy, round_s, args.seed, (cols, rows), args.stagger, args.repeat)
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)

@@ -544,18 +544,19 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
             "mono": self.mono,
         }
 
-    def alarm(self, beeps: int, on_bell: Callable[[float], None] | None = None) -> None:
+    def alarm(self, beeps: int, on_bell: Callable[[float], None] | None = None, with_next_frame: bool = False) -> None:
         """The robot asks for help: `beeps` terminal bells and a visible alert.
 
         The first bell is written at once, ahead of the frame showing the
-        alarm; `on_bell` gets the moment it was flushed to the terminal
-        (`tui.terminal_timing`; never called headless).
+        alarm, or (`with_next_frame`: the screen that shows it has not been
+        drawn yet) right after that frame; `on_bell` gets the moment it was
+        flushed to the terminal (`tui.terminal_timing`; never called headless).
         """
         self.alarms_rung += 1
         self.bells_rung += int(beeps)
         for i in range(int(beeps)):
             if i == 0:
-                terminal_timing.ring_bell(self, on_bell)
+                terminal_timing.ring_bell(self, on_bell, with_next_frame=with_next_frame)
             else:
                 self.set_timer(i * BELL_SPACING_S, lambda: terminal_timing.ring_bell(self))
         self.notify("The robot needs your help: give it one action (← → ↑).", title="ALARM", severity="warning",

@@ -86,9 +86,11 @@ def after_next_frame(app: App[Any], callback: Stamped) -> bool:
     return True
 
 
-def ring_bell(app: App[Any], callback: Stamped | None = None) -> bool:
-    """Ring the terminal bell now; call back with the time the BEL was written and flushed.
+def ring_bell(app: App[Any], callback: Stamped | None = None, with_next_frame: bool = False) -> bool:
+    """Ring the terminal bell now (or right after the next frame); call back with the time the BEL was flushed.
 
+    `with_next_frame`: the BEL follows the next frame the app writes, for a
+    bell whose cause is not on the screen yet (the frame is the screen's first).
     False (and no call back) when nothing is written: a headless app, or
     another driver (which gets Textual's own `App.bell()`).
     """
@@ -96,7 +98,7 @@ def ring_bell(app: App[Any], callback: Stamped | None = None) -> bool:
     if driver is None:
         app.bell()
         return False
-    driver.ring_bell(callback)
+    driver.ring_bell(callback, with_next_frame=with_next_frame)
     return True
 
 
@@ -170,6 +172,7 @@ class StampingDriver(LinuxDriver):
         super().__init__(app, **kwargs)
         self._stamped: StampedWriter | None = None
         self._frame_waiters: list[Stamped] = []
+        self._bells_after_frame: list[Stamped | None] = []
         self._stamp_loop: asyncio.AbstractEventLoop | None = None
         self._switch_interval: float | None = None
 
@@ -192,16 +195,25 @@ class StampingDriver(LinuxDriver):
 
     def flush(self) -> None:
         # Textual calls this at the end of every frame it writes.
-        if self._frame_waiters and self._stamped is not None:
+        if self._stamped is None:
+            return
+        if self._frame_waiters:
             waiters, self._frame_waiters = self._frame_waiters, []
             self._stamped.mark(waiters)
+        if self._bells_after_frame:
+            bells, self._bells_after_frame = self._bells_after_frame, []
+            self._stamped.write(BEL * len(bells))
+            self._stamped.mark([callback for callback in bells if callback is not None])
 
     def after_next_frame(self, callback: Stamped) -> None:
         """Call back once the next frame (composed after this call) is written and flushed."""
         self._frame_waiters.append(callback)
 
-    def ring_bell(self, callback: Stamped | None = None) -> None:
-        """Write a BEL now, flush it, and call back with the time it went out."""
+    def ring_bell(self, callback: Stamped | None = None, with_next_frame: bool = False) -> None:
+        """Write a BEL now (or right after the next frame), flush it, and call back with the time it went out."""
+        if with_next_frame and self._stamped is not None:
+            self._bells_after_frame.append(callback)
+            return
         self.write(BEL)
         if self._stamped is not None:
             self._stamped.mark([callback] if callback is not None else [])

@@ -96,7 +96,7 @@ async def test_frames_and_bells_written_to_a_terminal_are_journaled_on_their_eve
     # A terminal that takes every write at once: the frame after an event, and a bell, go out "now".
     monkeypatch.setattr(terminal_timing, "after_next_frame", lambda app, cb: cb(time.monotonic()) or True)
 
-    def ring(app, cb=None):
+    def ring(app, cb=None, with_next_frame=False):
         if cb is not None:
             cb(time.monotonic())
         return True

@@ -59,3 +59,71 @@ def test_a_terminal_that_went_away_drops_output_without_blocking_or_reporting():
         writer.mark(["never"])
     writer.stop()
     assert not writer.is_alive() and writer.broken and reports == []
+
+
+def test_the_stamping_driver_shortens_the_thread_switch_interval_while_it_runs(monkeypatch):
+    # The input and output threads stamp once they hold the interpreter lock again; a frame being drawn keeps
+    # it at most one switch interval. The driver shortens it for its run and gives back the one it found.
+    import asyncio
+    import sys
+
+    from textual.app import App
+    from textual.drivers.linux_driver import LinuxDriver
+
+    from tui.terminal_timing import SWITCH_INTERVAL_S, StampingDriver
+
+    monkeypatch.setattr(LinuxDriver, "start_application_mode", lambda self: None)  # no terminal here
+    monkeypatch.setattr(LinuxDriver, "close", lambda self: None)
+    before = sys.getswitchinterval()
+    assert SWITCH_INTERVAL_S < before <= 0.005 + 1e-9
+
+    async def run() -> tuple[float, float]:
+        driver = StampingDriver(App())
+        driver.start_application_mode()
+        running = sys.getswitchinterval()
+        driver.close()
+        return running, sys.getswitchinterval()
+
+    assert asyncio.run(run()) == (SWITCH_INTERVAL_S, before)
+
+
+def test_a_bell_for_a_screen_not_drawn_yet_follows_the_next_frame(monkeypatch):
+    # The alarm raised at a round's spawn: its bell goes out right after the round's first frame, not before it.
+    import asyncio
+
+    from textual.app import App
+    from textual.drivers.linux_driver import LinuxDriver
+
+    from tui.terminal_timing import BEL, StampingDriver
+
+    monkeypatch.setattr(LinuxDriver, "start_application_mode", lambda self: None)
+    monkeypatch.setattr(LinuxDriver, "close", lambda self: None)
+
+    async def run() -> tuple[str, list[tuple[str, str]]]:
+        driver = StampingDriver(App())
+        driver.start_application_mode()
+        assert driver._stamped is not None
+        driver._stamped.stop()
+        out = Recording()
+        driver._stamped = StampedWriter(out, driver._report)  # a terminal this test reads
+        driver._stamped.start()
+        heard: list[tuple[str, str]] = []
+        driver.ring_bell(lambda t: heard.append(("with the frame", out.getvalue())), with_next_frame=True)
+        driver.write("first frame")
+        driver.flush()  # Textual ends each frame with this
+
+        async def heard_of(n: int) -> None:
+            for _ in range(5000):  # a guard against a hung writer, not a timing assertion
+                if len(heard) == n:
+                    return
+                await asyncio.sleep(0.001)
+
+        await heard_of(1)
+        driver.ring_bell(lambda t: heard.append(("at once", out.getvalue())))
+        await heard_of(2)
+        driver.close()
+        return out.getvalue(), heard
+
+    written, heard = asyncio.run(run())
+    assert written == "first frame" + BEL + BEL
+    assert heard == [("with the frame", "first frame" + BEL), ("at once", "first frame" + BEL + BEL)]

@@ -152,6 +152,12 @@ def test_the_journal_times_are_what_the_terminal_saw(tmp_path, policy):
         assert at(alarm["t"]) - SLACK_NS <= term.arrival_ns(offset)
         stamp_seen, t_bell = stamps[positions[line]]["t_bell"]
         assert alarm["t"] <= t_bell and at(t_bell) <= stamp_seen + SLACK_NS
+    # An alarm raised at the spawn is not on the screen before the round's first frame: its bell follows that frame.
+    at_spawn = [line for line, alarm in alarms if alarm["t"] == 0.0]
+    assert at_spawn, "the round's start state is flagged (handover.fraction=0.9): its spawn alarms"
+    for line in at_spawn:
+        times = stamps[positions[line]]
+        assert times["t_shown"][1] <= times["t_bell"][1]
     # The answers count from the bells: the logged latency is the key's stamp minus its alarm's t_bell.
     bell_of = {}
     waiting = None

@@ -108,6 +108,8 @@ class RoundScreen(Screen[RoundResult]):
         self._stamps_keys = terminal_timing.stamps_keys(clock)
         self._banner_shown: tuple[str, bool] | None = None
         self._in_tick = False
+        self._drawn = False
+        """The round's first frame has been written: a bell now rings at once, not with that frame."""
         self.holds = 0
         """Times the round clock was held because the terminal got too small."""
         self.alarms_seen = 0
@@ -158,6 +160,10 @@ class RoundScreen(Screen[RoundResult]):
         view = self.view
         view.sync()
         view.focus()
+        # Until the round's first frame is out, an alarm (one raised at the spawn) is not on the screen yet:
+        # its bell rings with that frame, so that what is heard and what is seen start together.
+        if not terminal_timing.after_next_frame(self.app, self._first_frame_written):
+            self._drawn = True
         self._on_events(out, True)
 
     def _set_origin(self, t: float) -> dict[str, int] | None:
@@ -258,9 +264,12 @@ class RoundScreen(Screen[RoundResult]):
 
         alarm = getattr(self.app, "alarm", None)
         if alarm is not None:
-            alarm(beeps, on_bell=written)
+            alarm(beeps, on_bell=written, with_next_frame=not self._drawn)
         elif beeps > 0:
-            terminal_timing.ring_bell(self.app, written)
+            terminal_timing.ring_bell(self.app, written, with_next_frame=not self._drawn)
+
+    def _first_frame_written(self, stamp: float) -> None:
+        self._drawn = True
 
     def _round_t(self, stamp: float) -> float:
         return round((stamp - self._t0) if self._t0 is not None else 0.0, T_DIGITS)
