@@ -40,6 +40,9 @@ Printed per N (pooled over the sessions; median / p95 / max, in ms):
   steps that changed the screen without `t_shown`; keys written and bells
   read after the round had ended (on the survey screen) are counted apart.
 
+The harness's reading and typing threads ask for priority over the apps
+(nice -10, where the user may raise priorities) so that its own delays stay
+out of the figures; the report says whether they got it.
 Figures depend on what else the host runs: take them on a quiet machine.
 Prints figures; asserts nothing.
 """
@@ -80,6 +83,27 @@ NAV_TIMEOUT_S = 240.0
 
 HARNESS_SWITCH_S = 0.0002
 """This process's thread switch interval (see main)."""
+
+
+HARNESS_NICE = -10
+"""The niceness this process's reading and typing threads ask for (see raise_priority)."""
+RAISED: list[bool] = []
+"""Whether each harness thread got HARNESS_NICE."""
+
+
+def raise_priority() -> None:
+    """Give the calling thread (and only it: the apps keep the default) priority over the apps it measures.
+
+    The harness is the instrument: a reader thread the host keeps off the CPU while the apps draw stamps a
+    bell late, and that delay would be counted as the app's. Raising a priority needs privileges (root or
+    CAP_SYS_NICE); without them the thread keeps the default and the figures include the harness's delays.
+    """
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), HARNESS_NICE)
+    except OSError:
+        RAISED.append(False)
+    else:
+        RAISED.append(True)
 
 
 def now_ns() -> int:
@@ -144,6 +168,7 @@ class Session:
         self.reader.start()
 
     def _read(self) -> None:
+        raise_priority()
         while True:
             try:
                 chunk = os.read(self.master, 65536)
@@ -248,6 +273,7 @@ class Session:
 
     def play(self, go: threading.Event) -> None:
         """Start the round with the others and play it until the journal says it ended."""
+        raise_priority()
         go.wait()
         if self.start_delay_s > 0:
             time.sleep(self.start_delay_s)
@@ -471,6 +497,10 @@ def report(n: int, fig: Figures, load: tuple[float, float, float]) -> None:
         print(f"  {name:28s} {spread(values)}   {len(values)}")
     lost = ", ".join(f"{k} {v}" for k, v in fig.lost.items())
     print(f"  lost: {lost}   (keys and bells after the round's end, not counted: {fig.after_end})")
+    raised = sum(RAISED)
+    print(f"  harness threads given priority (nice {HARNESS_NICE}): {raised} of {len(RAISED)}"
+          + ("" if raised == len(RAISED) else " (needs root or CAP_SYS_NICE; the others' delays are in the figures)"))
+    RAISED.clear()
     for note in fig.notes:
         print(f"  note: {note}")
 
