@@ -71,7 +71,8 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # pyproject.toml's lower bound of Textual is the lowest release the suite passes with: this installs it into a
-# venv of its own and runs the demo's tests and the cell-by-cell checks of the drawing shortcuts against it.
+# venv of its own and runs against it the demo's tests and the tests of the three modules that read Textual's
+# private parts: the drawing shortcuts (cell by cell), the footer, the terminal driver's stamps.
 LOWEST := $(VENV)-textual-lowest
 test-textual-lowest: $(STAMP)
 	@test -x $(LOWEST)/bin/python || $(PYTHON) -m venv $(LOWEST)
@@ -80,7 +81,8 @@ test-textual-lowest: $(STAMP)
 	if [ -x "$(BIN)/uv" ]; then \
 		$(BIN)/uv pip install --quiet --python $(LOWEST)/bin/python -c $(LOWEST)/constraints.txt -e '.[dev]' "textual==$$low"; \
 	else $(LOWEST)/bin/python -m pip install --quiet -c $(LOWEST)/constraints.txt -e '.[dev]' "textual==$$low"; fi
-	$(LOWEST)/bin/python -m pytest -n auto -p no:cacheprovider tests/tui/test_demo.py tests/tui/test_frame_lines.py
+	$(LOWEST)/bin/python -m pytest -n auto -p no:cacheprovider tests/tui/test_demo.py tests/tui/test_frame_lines.py \
+		tests/tui/test_footer.py tests/tui/test_terminal_timing.py
 
 # The demo in a web browser at http://127.0.0.1:8000 (no authentication: this machine only).
 serve: $(STAMP)
