@@ -15,12 +15,31 @@ import contextlib
 import io
 import os
 import tempfile
+from pathlib import Path
+
+import numpy as np
 
 # What the test processes and the study app import (their bytecode is compiled here, once).
 import textual.app  # noqa: F401
 
 import tui.study_app  # noqa: F401
+from core.resources import default_layout_path
+from core.sim.budget import resolve_budget
+from core.sim.config import Settings, TrainConfig
+from core.sim.layout import load_layout
+from core.sim.metrics import hucb_bound
+from core.sim.policyfile import load_policy, save_policy, train_policy
 from tui.cli import main
+
+
+def _policy_file_and_bootstrap(folder: Path) -> None:
+    """The two kernels RUNS leave out: the oracle on a loaded policy's read-only arrays, and HUCB's bootstrap."""
+    layout = load_layout(default_layout_path())
+    settings, _ = resolve_budget(Settings(train=TrainConfig(episodes=200)), layout)
+    load_policy(save_policy(train_policy(layout, 0, settings), folder / "policy.npz"))
+    rng = np.random.default_rng(0)
+    hucb_bound(rng.random((4, 8)), np.full(4, 8), group=4, samples=16, percentile=90.0, rng=rng)
+
 
 RUNS = (
     # train, the oracle, every metric, the threshold rules and their rollouts
@@ -43,6 +62,7 @@ def warm_start() -> None:
                     code = main(argv)
                 if code != 0:
                     raise RuntimeError(f"warm start: handover {' '.join(argv)} exited {code}")
+            _policy_file_and_bootstrap(Path(cache))
         finally:
             if before is None:
                 os.environ.pop("HANDOVER_CACHE", None)
