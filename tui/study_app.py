@@ -331,6 +331,12 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
             self.session.close()
         self.exit(2, return_code=2)
 
+    def _halt_rounds(self) -> None:
+        """Stop the schedule of a round on the screen before its log closes."""
+        for screen in self.screen_stack:
+            if isinstance(screen, RoundScreen):
+                screen.halt()
+
     def stop_work(self) -> None:
         """End the training thread at its next progress report (the app is ending)."""
         self._stopping = True
@@ -590,6 +596,7 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         step = self.session.pending
         mid_round = self.session.round_in_progress is not None
         path = self.session.journal_path
+        self._halt_rounds()
         self.session.close()
         if mid_round:
             where = f"during round {step[1] + 1}"
@@ -607,6 +614,7 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         # A closed terminal or SIGTERM: close the journal (a round in progress is marked for replay) and leave.
         self.signalled = signum
         self.stop_work()
+        self._halt_rounds()
         if self.session is not None and self.stage == "start":
             self.session.discard_unstarted()
         elif self.session is not None and self.stage != "end":

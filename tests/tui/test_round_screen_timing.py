@@ -163,3 +163,22 @@ async def test_a_survey_screen_whose_fields_are_gone_when_it_shows_raises_nothin
         screen.post_message(events.ScreenResume())
         await pilot.pause()
         assert app.return_code is None and app.is_running
+
+
+async def test_a_signal_mid_round_stops_its_schedule_before_the_log_closes(policy, layout, tmp_path):
+    # A robot step falling due between the log's close and the app's end would journal to a closed log.
+    clock = FakeClock()
+    app = make_app(policy, layout, tmp_path, clock=clock, autotick=False, round_s=60)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await to_practice(pilot)
+        await pilot.press("n")
+        screen = await wait_for(pilot, RoundScreen)
+        clock.t += 1.0
+        screen.tick()
+        steps = len(screen.engine.events)
+        app.on_process_signal(15)
+        clock.t += 5.0  # ten more robot steps are due
+        screen.tick()  # as a timer that fired before the app had ended would
+        assert len(screen.engine.events) == steps
+    kinds = [line["kind"] for line in journal(tmp_path)]
+    assert kinds[-1] == "close" and "event" not in kinds[kinds.index("close"):]

@@ -352,6 +352,11 @@ class RoundScreen(Screen[RoundResult]):
         self.dismiss(RoundResult(self.engine.stats, int(self.cards.matches), float(t), reason))
 
     def on_unmount(self) -> None:
+        self.halt()
+
+    def halt(self) -> None:
+        """Nothing more is due: the app is leaving and its log is about to close (a step due in between would
+        journal to a closed log)."""
         self._done = True
         if self._due is not None:
             self._due.cancel()
