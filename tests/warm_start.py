@@ -19,10 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-# What the test processes and the study app import (their bytecode is compiled here, once).
-import textual.app  # noqa: F401
-
-import tui.study_app  # noqa: F401
+import tui.study_app  # noqa: F401  (what the test processes and the study app import: compiled here, once)
 from core.resources import default_layout_path
 from core.sim.budget import resolve_budget
 from core.sim.config import Settings, TrainConfig

@@ -40,3 +40,10 @@ async def to_practice(pilot):
     for _ in range(len(PAGES)):
         await pilot.press("enter")
     return await wait_for(pilot, PracticeScreen)
+
+
+async def to_first_round(pilot):
+    """From the start screen through the instructions and the practice (n ends it) to round 1's screen."""
+    await to_practice(pilot)
+    await pilot.press("n")
+    return await wait_for(pilot, RoundScreen)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 from demo_helpers import demo_view
-from study_helpers import FakeClock, to_practice, wait_for
+from study_helpers import FakeClock, to_first_round, to_practice, wait_for
 from textual.widgets import Footer
 from textual.widgets._footer import FooterKey, FooterLabel
 
@@ -98,9 +98,7 @@ async def test_the_study_alarm_toast_leaves_the_status_counters_visible_at_80x24
     app = StudyApp(config=config, layout=policy.layout, participant="P01", condition_order=["robot", "human"],
                    sessions_dir=tmp_path, policy=policy, clock=clock, autotick=False, log_options={"durable": False})
     async with app.run_test(size=(80, 24), notifications=True) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         for _ in range(60):
             if screen.engine.alarm_active:
                 break

@@ -11,14 +11,13 @@ import json
 import time
 
 import pytest
-from study_helpers import FakeClock, to_practice, wait_for
+from study_helpers import FakeClock, to_first_round, to_practice
 from textual import events
 from textual.app import App
 
 from core.sim.config import HandoverConfig
 from core.study.config import StudyConfig, StudySettings
 from tui.screens.ready import ReadyScreen
-from tui.screens.round import RoundScreen
 from tui.screens.tlx import ScoreInput, TlxScreen
 from tui.study_app import StudyApp
 
@@ -43,9 +42,7 @@ def round_events(tmp_path, index=0) -> list[dict]:
 async def test_keys_carry_the_time_textual_read_them_not_the_time_they_were_handled(policy, layout, tmp_path):
     app = make_app(policy, layout, tmp_path, clock=time.monotonic, autotick=False, round_s=60)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         # Four keys read one after the other (as Textual's input thread makes them) and queued before the app
         # gets to any of them: each must reach the engine with its own stamp.
         keys = []
@@ -105,9 +102,7 @@ async def test_frames_and_bells_written_to_a_terminal_are_journaled_on_their_eve
     app = make_app(policy, layout, tmp_path, clock=time.monotonic, autotick=False, round_s=60,
                    order=("robot", "human"), fraction=0.99, alarm_interval_s=0)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         await pilot.pause()
         await pilot.press("left")  # nearly every state is flagged: the spawn alarmed, this answers it
         await pilot.pause()
@@ -125,9 +120,7 @@ async def test_the_banner_is_drawn_again_only_when_it_changes(policy, layout, tm
     clock = FakeClock()
     app = make_app(policy, layout, tmp_path, clock=clock, autotick=False, round_s=60)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         banner = screen.query_one("#round-banner")
         updates = []
         monkeypatch.setattr(banner, "update", lambda *a, **k: updates.append(a))
@@ -170,9 +163,7 @@ async def test_a_signal_mid_round_stops_its_schedule_before_the_log_closes(polic
     clock = FakeClock()
     app = make_app(policy, layout, tmp_path, clock=clock, autotick=False, round_s=60)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         clock.t += 1.0
         screen.tick()
         steps = len(screen.engine.events)

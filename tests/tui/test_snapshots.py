@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import pytest
 from demo_helpers import demo_view
-from study_helpers import FakeClock, to_practice, wait_for
+from study_helpers import FakeClock, to_first_round
 
 from core.study.config import StudyConfig, StudySettings
 from tui.demo_app import DemoApp
-from tui.screens.round import RoundScreen
 from tui.study_app import StudyApp
 
 
@@ -53,9 +52,7 @@ def test_study_round_80x24(snap_compare, policy, tmp_path):
                    autotick=False, log_options={"durable": False})
 
     async def run_before(pilot):
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         for t in (1.0, 2.0, 3.0):
             clock.t += 1.0
             screen.tick(t)

@@ -11,14 +11,13 @@ import os
 from pathlib import Path
 
 import pytest
-from study_helpers import FakeClock, to_practice, wait_for
+from study_helpers import FakeClock, to_first_round, wait_for
 
 from core.sim.config import Settings, TrainConfig
 from core.sim.layout import parse_layout
 from core.sim.policyfile import train_policy
 from core.study.config import StudyConfig, StudySettings, condition_order
 from core.study.session import SessionLog
-from tui.screens.round import RoundScreen
 from tui.screens.start import StartScreen
 from tui.study_app import StudyApp
 
@@ -64,9 +63,7 @@ async def test_disk_full_mid_round_ends_the_app_with_the_resume_command(policy, 
     monkeypatch.setattr(os, "write", write)
     app = make_app(policy, layout, tmp_path, clock)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         journal = tmp_path / "P02.jsonl"
         kept = journal.read_bytes()
         full["on"] = True
@@ -99,9 +96,7 @@ async def test_read_only_folder_at_round_end_ends_the_app_with_one_line(policy, 
     monkeypatch.setattr(os, "open", open_)
     app = make_app(policy, layout, tmp_path, clock)
     async with app.run_test(size=(160, 50)) as pilot:
-        await to_practice(pilot)
-        await pilot.press("n")
-        screen = await wait_for(pilot, RoundScreen)
+        screen = await to_first_round(pilot)
         readonly["on"] = True
         start = clock.t
         while not screen.engine.finished:

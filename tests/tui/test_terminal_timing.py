@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import asyncio
 import io
 import os
+import sys
 import threading
 
-from tui.terminal_timing import StampedWriter
+import pytest
+from textual.app import App
+from textual.drivers.linux_driver import LinuxDriver
+
+from tui.terminal_timing import BEL, SWITCH_INTERVAL_S, StampedWriter, StampingDriver
 
 
 class Recording(io.StringIO):
@@ -61,19 +67,16 @@ def test_a_terminal_that_went_away_drops_output_without_blocking_or_reporting():
     assert not writer.is_alive() and writer.broken and reports == []
 
 
-def test_the_stamping_driver_shortens_the_thread_switch_interval_while_it_runs(monkeypatch):
+@pytest.fixture
+def no_terminal(monkeypatch):
+    """The stamping driver's own parts, without Textual's Linux driver taking a terminal."""
+    monkeypatch.setattr(LinuxDriver, "start_application_mode", lambda self: None)
+    monkeypatch.setattr(LinuxDriver, "close", lambda self: None)
+
+
+def test_the_stamping_driver_shortens_the_thread_switch_interval_while_it_runs(no_terminal):
     # The input and output threads stamp once they hold the interpreter lock again; a frame being drawn keeps
     # it at most one switch interval. The driver shortens it for its run and gives back the one it found.
-    import asyncio
-    import sys
-
-    from textual.app import App
-    from textual.drivers.linux_driver import LinuxDriver
-
-    from tui.terminal_timing import SWITCH_INTERVAL_S, StampingDriver
-
-    monkeypatch.setattr(LinuxDriver, "start_application_mode", lambda self: None)  # no terminal here
-    monkeypatch.setattr(LinuxDriver, "close", lambda self: None)
     before = sys.getswitchinterval()
     assert SWITCH_INTERVAL_S < before <= 0.005 + 1e-9
 
@@ -87,18 +90,8 @@ def test_the_stamping_driver_shortens_the_thread_switch_interval_while_it_runs(m
     assert asyncio.run(run()) == (SWITCH_INTERVAL_S, before)
 
 
-def test_a_bell_for_a_screen_not_drawn_yet_follows_the_next_frame(monkeypatch):
+def test_a_bell_for_a_screen_not_drawn_yet_follows_the_next_frame(no_terminal):
     # The alarm raised at a round's spawn: its bell goes out right after the round's first frame, not before it.
-    import asyncio
-
-    from textual.app import App
-    from textual.drivers.linux_driver import LinuxDriver
-
-    from tui.terminal_timing import BEL, StampingDriver
-
-    monkeypatch.setattr(LinuxDriver, "start_application_mode", lambda self: None)
-    monkeypatch.setattr(LinuxDriver, "close", lambda self: None)
-
     async def run() -> tuple[str, list[tuple[str, str]]]:
         driver = StampingDriver(App())
         driver.start_application_mode()
