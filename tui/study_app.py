@@ -328,14 +328,17 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
             return  # the first fault is the one to report
         self.exit_message = f"handover: error: {printable(error)}"
         if self.session is not None:
-            self.session.close()
+            self._close_session()
         self.exit(2, return_code=2)
 
-    def _halt_rounds(self) -> None:
-        """Stop the schedule of a round on the screen before its log closes."""
+    def _close_session(self) -> None:
+        """Close the session's log; first stop a round on the screen, whose next due step would journal to it."""
+        if self.session is None:
+            return
         for screen in self.screen_stack:
             if isinstance(screen, RoundScreen):
                 screen.halt()
+        self.session.close()
 
     def stop_work(self) -> None:
         """End the training thread at its next progress report (the app is ending)."""
@@ -596,8 +599,7 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         step = self.session.pending
         mid_round = self.session.round_in_progress is not None
         path = self.session.journal_path
-        self._halt_rounds()
-        self.session.close()
+        self._close_session()
         if mid_round:
             where = f"during round {step[1] + 1}"
         elif self.stage in ("onboarding", "practice"):
@@ -614,11 +616,10 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         # A closed terminal or SIGTERM: close the journal (a round in progress is marked for replay) and leave.
         self.signalled = signum
         self.stop_work()
-        self._halt_rounds()
         if self.session is not None and self.stage == "start":
             self.session.discard_unstarted()
         elif self.session is not None and self.stage != "end":
-            self.session.close()
+            self._close_session()
         self.exit(130, return_code=130)
 
     def on_unmount(self) -> None:
@@ -628,4 +629,4 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         if self.collector is not None:
             self.collector.release()
         if self.session is not None and self.stage != "end":
-            self.session.close()
+            self._close_session()
