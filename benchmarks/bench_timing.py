@@ -17,7 +17,9 @@ the instructions and the practice on their own and start their rounds
 together (with --stagger S: at seeded moments within S seconds); after
 round 1 each is stopped (SIGTERM) and its journal read. N = 1 is one
 robot-initiated session and then one human-initiated one, each alone on the
-host (--repeat K: K such pairs, with other draws of the participant).
+host. --repeat K runs K such pairs, and for N > 1 K batches of N, one
+after the other with other draws of the participants, and pools them: a
+p95 over 27 alarms (one batch of 8) is the second-largest of them.
 
 Printed per N (pooled over the sessions; median / p95 / max, in ms):
 - key -> stamp: a key's journal time (its round `t` on the round's clock
@@ -69,6 +71,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.study.wakeup import SLICE_S, ask_slice, threads_with_slice
+
 ROOT = Path(__file__).resolve().parent.parent
 EXE = Path(sys.executable).parent / "handover"
 
@@ -89,6 +93,8 @@ HARNESS_NICE = -10
 """The niceness this process's reading and typing threads ask for (see raise_priority)."""
 RAISED: list[bool] = []
 """Whether each harness thread got HARNESS_NICE."""
+SHORT: list[bool] = []
+"""Whether each harness thread got a short time slice (core.study.wakeup)."""
 
 
 def raise_priority() -> None:
@@ -104,6 +110,8 @@ def raise_priority() -> None:
         RAISED.append(False)
     else:
         RAISED.append(True)
+    # The same short time slice as the apps' stamping threads: woken by a byte, the instrument runs at once.
+    SHORT.append(ask_slice())
 
 
 def now_ns() -> int:
@@ -152,6 +160,8 @@ class Session:
     wall_s: float = 0.0
     rss_mb: float = 0.0
     hwm_mb: float = 0.0
+    short_slices: int = 0
+    """How many of the app's threads run with the stamping threads' short time slice (read in /proc)."""
 
     @property
     def journal(self) -> Path:
@@ -263,6 +273,7 @@ class Session:
                 self.rss_mb = int(line.split()[1]) / 1024
             elif line.startswith("VmHWM:"):
                 self.hwm_mb = int(line.split()[1]) / 1024
+        self.short_slices = threads_with_slice(self.proc.pid, SLICE_S)
         try:
             rollup = Path(f"/proc/{self.proc.pid}/smaps_rollup").read_text()
         except (FileNotFoundError, ProcessLookupError, PermissionError):
@@ -373,6 +384,7 @@ class Figures:
     cpu: list[float] = field(default_factory=list)
     rss: list[float] = field(default_factory=list)
     pss: list[float] = field(default_factory=list)
+    short_slices: list[int] = field(default_factory=list)
     collector_ms: list[float] = field(default_factory=list)
     collector_cpu_ms: list[float] = field(default_factory=list)
     lost: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
@@ -471,6 +483,7 @@ def analyse(session: Session, fig: Figures) -> None:
         fig.cpu.append(100.0 * session.cpu_s / session.wall_s)
     fig.rss.append(session.rss_mb)
     fig.pss.append(session.pss_mb)
+    fig.short_slices.append(session.short_slices)
     if collector is not None:
         fig.collector_ms.append(float(collector.get("longest_ms", 0.0)))
         fig.collector_cpu_ms.append(float(collector.get("longest_cpu_ms", 0.0)))
@@ -500,7 +513,12 @@ def report(n: int, fig: Figures, load: tuple[float, float, float]) -> None:
     raised = sum(RAISED)
     print(f"  harness threads given priority (nice {HARNESS_NICE}): {raised} of {len(RAISED)}"
           + ("" if raised == len(RAISED) else " (needs root or CAP_SYS_NICE; the others' delays are in the figures)"))
+    short = fig.short_slices
+    print(f"  short time slices ({SLICE_S * 1e3:g} ms): harness threads {sum(SHORT)} of {len(SHORT)}; "
+          f"app threads per session {min(short, default=0)}-{max(short, default=0)}"
+          + ("" if min(short, default=0) >= 2 else " (the kernel gives none before Linux 6.12)"))
     RAISED.clear()
+    SHORT.clear()
     for note in fig.notes:
         print(f"  note: {note}")
 
@@ -517,7 +535,8 @@ def prepare(root: Path, seed: int) -> Path:
 
 def run(n: int, root: Path, policy: Path, round_s: float, seed: int, size: tuple[int, int],
         stagger_s: float = 0.0, repeat: int = 1) -> Figures:
-    """N sessions at once; N = 1 is a robot-initiated session and then a human-initiated one, each alone."""
+    """N sessions at once (repeat times, one batch after the other); N = 1 is a robot-initiated session and then
+    a human-initiated one, each alone."""
     if n == 1:
         fig = Figures()
         load = os.getloadavg()
@@ -529,7 +548,9 @@ def run(n: int, root: Path, policy: Path, round_s: float, seed: int, size: tuple
         return fig
     fig = Figures()
     load = os.getloadavg()
-    run_sessions(n, root / f"n{n}", policy, round_s, seed, size, fig, stagger_s=stagger_s)
+    for k in range(repeat):
+        where = root / (f"n{n}" + (f"-{k + 1}" if repeat > 1 else ""))
+        run_sessions(n, where, policy, round_s, seed, size, fig, stagger_s=stagger_s, draw=k)
     report(n, fig, load)
     return fig
 
@@ -550,7 +571,8 @@ def run_sessions(n: int, folder: Path, policy: Path, round_s: float, seed: int, 
         sessions.append(Session(i, condition, where, argv, env, size, draws, round_s=round_s))
     # --stagger: each participant starts a seeded while after the first (a lab's participants never press
     # Enter in the same millisecond); 0 starts every round together, the host's worst moment.
-    delays = np.random.default_rng([seed, n, 1_000_003]).uniform(0.0, stagger_s, size=n) if stagger_s > 0 else ()
+    starts = np.random.default_rng([seed, n, 1_000_003] + ([draw] if draw else []))
+    delays = starts.uniform(0.0, stagger_s, size=n) if stagger_s > 0 else ()
     for s, delay in zip(sessions, delays, strict=False):
         s.start_delay_s = float(delay)
     go = threading.Event()
@@ -595,7 +617,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stagger", type=float, default=0.0, metavar="S",
                         help="start the N rounds at seeded times within S seconds (default 0: all together)")
     parser.add_argument("--repeat", type=int, default=1, metavar="K",
-                        help="N = 1: K robot-initiated and K human-initiated sessions, one after the other (default 1)")
+                        help="K batches of N sessions one after the other, with other draws of the participants "
+                        "(N = 1: K robot-initiated and K human-initiated sessions); the figures pool them (default 1)")
     parser.add_argument("--quick", action="store_true", help="a short check: N = 1 and 4, 15 s rounds")
     parser.add_argument("--keep", metavar="DIR", help="keep the sessions' folders in DIR (journals, and harness.json: "
                         "the keys written and the bells read, CLOCK_MONOTONIC ns)")

@@ -15,15 +15,20 @@ them. This module is the one place that knows how Textual moves bytes:
   flush returned (`after_next_frame`, `ring_bell`). Textual ends every
   frame it draws with `Driver.flush()`, so "the next flush" is the frame
   composed after the call: it shows everything changed before it.
+- Turns on the CPU. Both threads ask the kernel for a short time slice
+  (`core.study.wakeup`), so that they run soon after their bytes arrive or
+  their write returns even while other processes (other participants'
+  sessions on the same host) hold the cores.
 
 Written against Textual 8.2.8 (constraints.txt). What it relies on beyond
 Textual's documented API: `Message.time` is set from
 `textual._time.get_time` (time.monotonic on Linux and macOS) when the
 message is built; `App._driver` holds the driver (Textual has no public
-accessor); `LinuxDriver` writes through `write()` only and ends each frame
-with `flush()`. Headless runs (`App.run_test`) use Textual's headless driver:
-nothing is written, so no frame or bell is stamped and keys are stamped by
-the app's clock when handled.
+accessor); `LinuxDriver` writes through `write()` only, ends each frame
+with `flush()`, and its input thread runs `run_input_thread()`. Headless
+runs (`App.run_test`) use Textual's headless driver: nothing is written, so
+no frame or bell is stamped and keys are stamped by the app's clock when
+handled.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ from typing import IO, Any
 from textual.app import App
 from textual.drivers.linux_driver import LinuxDriver
 from textual.message import Message
+
+from core.study.wakeup import ask_slice
 
 TEXTUAL_VERSION = "8.2.8"
 """The Textual release this module was written against."""
@@ -123,6 +130,8 @@ class StampedWriter(threading.Thread):
         self._clock = clock
         self.broken = False
         """A write failed (the terminal went away): later output is dropped, nothing blocks."""
+        self.short_slice = False
+        """The kernel gave this thread a short time slice (core.study.wakeup): it stamps a flush promptly."""
 
     def write(self, text: str) -> None:
         self._queue.put(text)
@@ -131,6 +140,7 @@ class StampedWriter(threading.Thread):
         self._queue.put(_Mark(callbacks))
 
     def run(self) -> None:
+        self.short_slice = ask_slice()
         get, empty = self._queue.get, self._queue.empty
         while True:
             item = get()
@@ -175,6 +185,14 @@ class StampingDriver(LinuxDriver):
         self._bells_after_frame: list[Stamped | None] = []
         self._stamp_loop: asyncio.AbstractEventLoop | None = None
         self._switch_interval: float | None = None
+        self.input_short_slice = False
+        """The kernel gave the input thread a short time slice (core.study.wakeup): keys are stamped promptly
+        also while other processes hold the core."""
+
+    def run_input_thread(self) -> None:
+        # Textual's input thread (its target calls this): the thread whose messages stamp the keys.
+        self.input_short_slice = ask_slice()
+        super().run_input_thread()
 
     def start_application_mode(self) -> None:
         self._stamp_loop = asyncio.get_running_loop()

@@ -12,6 +12,8 @@ import pytest
 from textual.app import App
 from textual.drivers.linux_driver import LinuxDriver
 
+from core.study.wakeup import SLICE_S
+from tui import terminal_timing
 from tui.terminal_timing import BEL, SWITCH_INTERVAL_S, StampedWriter, StampingDriver
 
 
@@ -120,3 +122,31 @@ def test_a_bell_for_a_screen_not_drawn_yet_follows_the_next_frame(no_terminal):
     written, heard = asyncio.run(run())
     assert written == "first frame" + BEL + BEL
     assert heard == [("with the frame", "first frame" + BEL), ("at once", "first frame" + BEL + BEL)]
+
+
+def test_the_input_and_output_threads_ask_for_short_time_slices(no_terminal, monkeypatch):
+    # The threads that take the stamps, and only they: each asks on its own thread (core.study.wakeup).
+    asked: list[tuple[str, float]] = []
+
+    def ask(slice_s=SLICE_S):
+        asked.append((threading.current_thread().name, slice_s))
+        return True
+
+    monkeypatch.setattr(terminal_timing, "ask_slice", ask)
+    monkeypatch.setattr(LinuxDriver, "run_input_thread", lambda self: None)
+
+    async def run() -> StampingDriver:
+        driver = StampingDriver(App())
+        driver.start_application_mode()
+        reader = threading.Thread(target=driver.run_input_thread, name="textual-input")
+        reader.start()
+        reader.join(5)
+        assert driver._stamped is not None
+        writer = driver._stamped
+        driver.close()
+        assert writer.short_slice
+        return driver
+
+    driver = asyncio.run(run())
+    assert driver.input_short_slice
+    assert sorted(asked) == [("handover-output", SLICE_S), ("textual-input", SLICE_S)]

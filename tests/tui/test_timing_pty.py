@@ -25,6 +25,7 @@ import pytest
 from pty_session import EXE, Terminal, kinds
 
 from core.sim.policyfile import save_policy
+from core.study.wakeup import ask_slice, threads_with_slice
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="needs a Linux pseudo-terminal")
 
@@ -107,11 +108,19 @@ def test_the_journal_times_are_what_the_terminal_saw(tmp_path, policy):
             time.sleep(0.005)
             assert term.proc.poll() is None, term.text()[-2000:]
         wait(lambda: any(e.get("kind") == "round_end" for _, e in follower.seen), term, "the follower")
+        short_slices = threads_with_slice(term.proc.pid)
         os.killpg(term.proc.pid, signal.SIGTERM)
     finally:
         term.finish()
         follower.stop.set()
         follower.join(timeout=5)
+
+    # The input and the output thread asked the kernel for short time slices (where it gives them, 6.12+).
+    probe: list[bool] = []
+    prober = threading.Thread(target=lambda: probe.append(ask_slice()))
+    prober.start()
+    prober.join(5)
+    assert short_slices == (2 if probe[0] else 0)
 
     entries = [e for _, e in follower.seen]
     seen_ns = [t for t, _ in follower.seen]
