@@ -516,7 +516,7 @@ def report(n: int, fig: Figures, load: tuple[float, float, float]) -> None:
     short = fig.short_slices
     print(f"  short time slices ({SLICE_S * 1e3:g} ms): harness threads {sum(SHORT)} of {len(SHORT)}; "
           f"app threads per session {min(short, default=0)}-{max(short, default=0)}"
-          + ("" if min(short, default=0) >= 2 else " (the kernel gives none before Linux 6.12)"))
+          + ("" if min(short, default=0) >= 2 else " (not both stamping threads: a kernel before Linux 6.12?)"))
     RAISED.clear()
     SHORT.clear()
     for note in fig.notes:
