@@ -18,8 +18,10 @@ from textual.app import App
 from core.sim.config import HandoverConfig
 from core.study.config import StudyConfig, StudySettings
 from tui.screens.ready import ReadyScreen
+from tui.screens.round import RoundScreen
 from tui.screens.tlx import ScoreInput, TlxScreen
 from tui.study_app import StudyApp
+from tui.widgets import SupervisionView
 
 
 def make_app(policy, layout, tmp_path, *, clock, autotick, order=("human", "robot"), fraction=0.4, **study):
@@ -173,3 +175,27 @@ async def test_a_signal_mid_round_stops_its_schedule_before_the_log_closes(polic
         assert len(screen.engine.events) == steps
     kinds = [line["kind"] for line in journal(tmp_path)]
     assert kinds[-1] == "close" and "event" not in kinds[kinds.index("close"):]
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40), (160, 50)], ids=["80x24", "120x40", "160x50"])
+async def test_the_round_is_arranged_before_its_first_layout(policy, layout, tmp_path, monkeypatch, size):
+    # The round screen (and the practice, one of its kind) guesses its view's size (the terminal less the banner and
+    # the footer), so the view is
+    # arranged before it is first laid out; the first resize then finds the same arrangement and nothing is
+    # laid out and drawn again in the round's first moments.
+    applied = []
+    original = SupervisionView._apply_plan
+
+    def recording(view, plan):
+        if isinstance(view.screen, RoundScreen):
+            applied.append((view.size.area > 0, plan))
+        original(view, plan)
+
+    monkeypatch.setattr(SupervisionView, "_apply_plan", recording)
+    app = make_app(policy, layout, tmp_path, clock=FakeClock(), autotick=False, round_s=60)
+    async with app.run_test(size=size) as pilot:
+        screen = await to_first_round(pilot)
+        await pilot.pause()
+        final = screen.view.layout_plan
+    assert applied[0] == (False, final)  # arranged before the first layout, as it is in the end
+    assert all(plan == final for _, plan in applied)

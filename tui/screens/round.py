@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from rich.text import Text
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -135,7 +136,15 @@ class RoundScreen(Screen[RoundResult]):
         )
         view.stamp = self.stamp
         view.on_events = self._on_events
+        view.expected_size = self._view_size
         return view
+
+    def _view_size(self) -> tuple[int, int]:
+        """The view's size once laid out: the screen less the banner (as it wraps) and the footer."""
+        width, height = self.app.size
+        text = Text.from_markup(self._banner_text()).cell_len
+        banner = min(3, max(1, -(-text // max(1, width - 2))))
+        return width, height - banner - 1
 
     @property
     def view(self) -> SupervisionView:

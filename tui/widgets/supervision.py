@@ -170,6 +170,8 @@ class SupervisionView(StillLines, Widget, can_focus=True):
         changed (the screen stamps their frame and rings the bell)."""
         self._keys = self.stamped_keys()
         engine.on_alarm = self._on_alarm
+        self.expected_size: Callable[[], tuple[int, int]] | None = None
+        """The screen's guess of this view's size before the first layout (width, height); None: no guess."""
 
     def compose(self) -> ComposeResult:
         yield TooSmall(id="too-small")
@@ -189,6 +191,12 @@ class SupervisionView(StillLines, Widget, can_focus=True):
 
     def on_mount(self) -> None:
         self.sync()
+        if self.expected_size is not None:
+            # Arranged for the size it will most likely get, before the first layout: otherwise the first
+            # resize changes the arrangement and everything is laid out and drawn again at once.
+            p = self.plan_for(*self.expected_size())
+            if p.fits:
+                self._apply_plan(p)
         self._check_size()
 
     # -- parts --------------------------------------------------------------
