@@ -179,10 +179,9 @@ async def test_a_signal_mid_round_stops_its_schedule_before_the_log_closes(polic
 
 @pytest.mark.parametrize("size", [(80, 24), (120, 40), (160, 50)], ids=["80x24", "120x40", "160x50"])
 async def test_the_round_is_arranged_before_its_first_layout(policy, layout, tmp_path, monkeypatch, size):
-    # The round screen (and the practice, one of its kind) guesses its view's size (the terminal less the banner and
-    # the footer), so the view is
-    # arranged before it is first laid out; the first resize then finds the same arrangement and nothing is
-    # laid out and drawn again in the round's first moments.
+    # The round screen (and the practice, one of its kind) guesses its view's size: the terminal less the banner
+    # and the footer. The view is arranged before it is first laid out; the first resize then finds the same
+    # arrangement, and nothing is laid out and drawn again in the round's first moments.
     applied = []
     original = SupervisionView._apply_plan
 
