@@ -140,11 +140,16 @@ class RoundScreen(Screen[RoundResult]):
         return view
 
     def _view_size(self) -> tuple[int, int]:
-        """The view's size once laid out: the screen less the banner (as it wraps) and the footer."""
+        """The view's size once laid out: the screen less the banner (as it wraps) and the footer, as their
+        styles size them."""
         width, height = self.app.size
+        banner = self.query_one("#round-banner", Static).styles
         text = Text.from_markup(self._banner_text()).cell_len
-        banner = min(3, max(1, -(-text // max(1, width - 2))))
-        return width, height - banner - 1
+        lines = max(1, -(-text // max(1, width - banner.gutter.width)))
+        if banner.max_height is not None:
+            lines = min(lines, int(banner.max_height.value))
+        footer = self.query_one(SteadyFooter).styles.height
+        return width, height - lines - (int(footer.value) if footer is not None else 1)
 
     @property
     def view(self) -> SupervisionView:
