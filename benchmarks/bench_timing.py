@@ -7,9 +7,9 @@ Each of N `handover study` sessions runs on a pseudo-terminal of its own, as
 participants logged in over SSH would, all on this host, with the shipped
 study settings (studies/paper.yaml) and a policy trained once beforehand;
 one alarm rings one bell here (`study.alarm_beeps=1`), so each BEL on a terminal
-is one alarm's ring. This process is every participant: it reads what each
-app writes (stamping every read on CLOCK_MONOTONIC) and types into it
-(stamping every write). Half the sessions play the robot-initiated round
+is one alarm's ring. This harness is every participant, each in a process of
+its own: it reads what each app writes (stamping every read on
+CLOCK_MONOTONIC) and types into it (stamping every write). Half the sessions play the robot-initiated round
 (they answer each bell with an arrow key after a seeded reaction time of
 0.25-0.6 s), half the human-initiated one (Space, three to five arrow keys
 0.3-0.6 s apart, Space, a pause); nobody types in a round's last half second. The sessions go through the start screen,
@@ -43,8 +43,8 @@ Printed per N (pooled over the sessions; median / p95 / max, in ms):
   read after the round had ended (on the survey screen) are counted apart.
 
 The harness's reading and typing threads ask for priority over the apps
-(nice -10, where the user may raise priorities) so that its own delays stay
-out of the figures; the report says whether they got it.
+(real-time, else nice -10, where the user may raise priorities) so that its
+own delays stay out of the figures; the report says whether they got it.
 Figures depend on what else the host runs: take them on a quiet machine.
 Prints figures; asserts nothing.
 """
@@ -54,6 +54,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import json
+import multiprocessing
 import os
 import pty
 import re
@@ -90,9 +91,11 @@ HARNESS_SWITCH_S = 0.0002
 
 
 HARNESS_NICE = -10
-"""The niceness this process's reading and typing threads ask for (see raise_priority)."""
-RAISED: list[bool] = []
-"""Whether each harness thread got HARNESS_NICE."""
+"""The niceness this process's reading and typing threads ask for where real-time priority is refused."""
+HARNESS_FIFO = 10
+"""The real-time priority (SCHED_FIFO) these threads ask for first (see raise_priority)."""
+RAISED: list[str] = []
+"""What each harness thread got: "fifo", "nice" or "" (the default)."""
 SHORT: list[bool] = []
 """Whether each harness thread got a short time slice (core.study.wakeup)."""
 
@@ -101,16 +104,24 @@ def raise_priority() -> None:
     """Give the calling thread (and only it: the apps keep the default) priority over the apps it measures.
 
     The harness is the instrument: a reader thread the host keeps off the CPU while the apps draw stamps a
-    bell late, and that delay would be counted as the app's. Raising a priority needs privileges (root or
-    CAP_SYS_NICE); without them the thread keeps the default and the figures include the harness's delays.
+    bell late, and that delay would be counted as the app's. First real-time priority (SCHED_FIFO: a woken
+    thread runs at once, before any app thread; these threads only block on a terminal or sleep to the next
+    key, so they never hold a core), else a lower niceness. Both need privileges (root, CAP_SYS_NICE or an
+    rtprio limit); without them the thread keeps the default and the figures include the harness's delays.
     """
+    tid = threading.get_native_id()
     try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), HARNESS_NICE)
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(HARNESS_FIFO))
     except OSError:
-        RAISED.append(False)
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, HARNESS_NICE)
+        except OSError:
+            RAISED.append("")
+        else:
+            RAISED.append("nice")
     else:
-        RAISED.append(True)
-    # The same short time slice as the apps' stamping threads: woken by a byte, the instrument runs at once.
+        RAISED.append("fifo")
+    # The same short time slice as the apps' stamping threads (it counts where real-time priority was refused).
     SHORT.append(ask_slice())
 
 
@@ -510,9 +521,11 @@ def report(n: int, fig: Figures, load: tuple[float, float, float]) -> None:
         print(f"  {name:28s} {spread(values)}   {len(values)}")
     lost = ", ".join(f"{k} {v}" for k, v in fig.lost.items())
     print(f"  lost: {lost}   (keys and bells after the round's end, not counted: {fig.after_end})")
-    raised = sum(RAISED)
-    print(f"  harness threads given priority (nice {HARNESS_NICE}): {raised} of {len(RAISED)}"
-          + ("" if raised == len(RAISED) else " (needs root or CAP_SYS_NICE; the others' delays are in the figures)"))
+    fifo, nice = RAISED.count("fifo"), RAISED.count("nice")
+    denied = ("" if fifo + nice == len(RAISED)
+              else " (needs root or CAP_SYS_NICE; the others' delays are in the figures)")
+    print(f"  harness threads given priority: real-time (SCHED_FIFO {HARNESS_FIFO}) {fifo}, nice {HARNESS_NICE} "
+          f"{nice}, of {len(RAISED)}{denied}")
     short = fig.short_slices
     print(f"  short time slices ({SLICE_S * 1e3:g} ms): harness threads {sum(SHORT)} of {len(SHORT)}; "
           f"app threads per session {min(short, default=0)}-{max(short, default=0)}"
@@ -575,25 +588,30 @@ def run_sessions(n: int, folder: Path, policy: Path, round_s: float, seed: int, 
     delays = starts.uniform(0.0, stagger_s, size=n) if stagger_s > 0 else ()
     for s, delay in zip(sessions, delays, strict=False):
         s.start_delay_s = float(delay)
-    go = threading.Event()
+    # Each participant is a process of its own, with its own interpreter lock: in one process, one
+    # participant's reader would wait for the lock while another's parses its journal, and stamp late.
+    ctx = multiprocessing.get_context("fork")
+    go = ctx.Event()
+    running = []
+    for s in sessions:
+        receive, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_participant, args=(s, go, send), daemon=True)
+        proc.start()
+        send.close()
+        running.append((s, proc, receive))
     try:
-        for s in sessions:
-            s.start()
-        threads = [threading.Thread(target=_guarded, args=(s, s.to_ready_screen), daemon=True) for s in sessions]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        players = [threading.Thread(target=_guarded, args=(s, lambda s=s: s.play(go)), daemon=True)
-                   for s in sessions if not s.error]
-        for t in players:
-            t.start()
+        for s, _, receive in running:
+            _take(s, receive, NAV_TIMEOUT_S + 60, "ready")
         go.set()
-        for t in players:
-            t.join()
+        for s, _, receive in running:
+            _take(s, receive, NAV_TIMEOUT_S + s.start_delay_s + s.round_s + 120, "done")
     finally:
-        for s in sessions:
-            s.stop()
+        for _, proc, receive in running:
+            proc.join(timeout=60)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            receive.close()
     for s in sessions:
         analyse(s, fig)
         # What this side saw, next to the session's journal (kept with --keep).
@@ -601,11 +619,59 @@ def run_sessions(n: int, folder: Path, policy: Path, round_s: float, seed: int, 
             "writes": [[w.key, w.start_ns, w.end_ns] for w in s.writes[s.played_from:]], "bells_read_ns": s.bells}))
 
 
+SENT_BACK = ("out", "reads", "bells", "writes", "error", "last_key_ns", "ended_ns", "played_from", "pss_mb",
+             "cpu_s", "wall_s", "rss_mb", "hwm_mb", "short_slices")
+"""What a participant's process sends back of its Session (the rest are its own pty, threads and journal reads)."""
+
+
 def _guarded(session: Session, work) -> None:
     try:
         work()
     except Exception as exc:  # one session's trouble is reported, the others go on
         session.error = str(exc)
+
+
+def _participant(session: Session, go, send) -> None:
+    """In a participant's own process: get to the round, wait for the go, play it, send back what was seen."""
+    RAISED.clear()
+    SHORT.clear()
+    try:
+        try:
+            session.start()
+            _guarded(session, session.to_ready_screen)
+            send.send(("ready", session.error))
+            if not session.error:
+                _guarded(session, lambda: session.play(go))
+        finally:
+            session.stop()
+    except Exception as exc:  # reported as the session's error, never a hang of the others
+        session.error = session.error or str(exc)
+    send.send(("done", {name: getattr(session, name) for name in SENT_BACK}, RAISED[:], SHORT[:]))
+    send.close()
+
+
+def _take(session: Session, receive, timeout_s: float, what: str) -> None:
+    """Wait for a participant's process to say `what` (ready, or done with what it saw)."""
+    while True:
+        if not receive.poll(timeout_s):
+            session.error = session.error or f"its process said nothing for {timeout_s:.0f} s (waiting for {what})"
+            return
+        try:
+            message = receive.recv()
+        except EOFError:
+            session.error = session.error or f"its process ended before it was {what}"
+            return
+        if message[0] == "ready":
+            session.error = message[1]
+            if what == "ready":
+                return
+            continue
+        _, seen, raised, short = message
+        for name, value in seen.items():
+            setattr(session, name, value)
+        RAISED.extend(raised)
+        SHORT.extend(short)
+        return
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,11 +7,17 @@ and each of them, and every command a test runs for real before the caches exist
 modules again: about 90 s of CPU on top of the suite's own, measured on a 2-core machine. Run once in pytest's
 controlling process before the test processes start (conftest.py), this costs about 13 s of CPU on a fresh clone
 and 3.5 s once the caches exist.
+
+The test processes also import every test module when they collect the tests: from a fresh clone, 15 s of CPU
+each (compiling what they import) instead of 5 s. `import_what_the_tests_import` imports those modules' own
+imports here first, so that the bytecode is compiled once.
 """
 
 from __future__ import annotations
 
+import ast
 import contextlib
+import importlib
 import io
 import os
 import tempfile
@@ -48,6 +54,32 @@ RUNS = (
 )
 
 
+TESTS = Path(__file__).resolve().parent
+
+
+def imported_by_tests(tests: Path = TESTS) -> list[str]:
+    """The modules the test modules import at their top (helpers of the tests' own folders left out)."""
+    helpers = {p.stem for p in tests.rglob("*.py")}
+    names: set[str] = set()
+    for path in sorted(tests.rglob("test_*.py")):
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names.add(node.module)
+                # `from scipy import stats`: the names may be modules of their own (tried; a name that is not
+                # a module fails to import, which costs nothing)
+                names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return sorted(name for name in names if name.split(".")[0] not in helpers and name != "__future__")
+
+
+def import_what_the_tests_import() -> None:
+    """Import each module of `imported_by_tests` (one an extra leaves out is skipped: its tests skip too)."""
+    for name in imported_by_tests():
+        with contextlib.suppress(ImportError):
+            importlib.import_module(name)
+
+
 def warm_start() -> None:
     """Run each of RUNS in this process, quietly, with a policy cache of its own (nothing of the user's)."""
     before = os.environ.get("HANDOVER_CACHE")
@@ -60,6 +92,7 @@ def warm_start() -> None:
                 if code != 0:
                     raise RuntimeError(f"warm start: handover {' '.join(argv)} exited {code}")
             _policy_file_and_bootstrap(Path(cache))
+            import_what_the_tests_import()
         finally:
             if before is None:
                 os.environ.pop("HANDOVER_CACHE", None)

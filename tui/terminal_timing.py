@@ -11,10 +11,15 @@ them. This module is the one place that knows how Textual moves bytes:
   event loop (frames, timers, other keys) gets to it; `key_stamp` reads it.
 - Frames and bells. `StampingDriver` is Textual's Linux driver with its own
   output thread: it writes in the same order as Textual's and, for a write
-  someone waits on, flushes it to the terminal and stamps the moment the
-  flush returned (`after_next_frame`, `ring_bell`). Textual ends every
-  frame it draws with `Driver.flush()`, so "the next flush" is the frame
-  composed after the call: it shows everything changed before it.
+  someone waits on, stamps the moment just before the write that carries
+  it to the terminal and flushes it (`after_next_frame`, `ring_bell`).
+  Before, not after: a write to a terminal that reads takes microseconds,
+  but a stamp after it waits for Python's interpreter lock again, which
+  the thread drawing the next frame may hold while other processes have
+  the cores (up to 20 ms seen with eight sessions on two cores). Textual
+  ends every frame it draws with `Driver.flush()`, so "the next flush" is
+  the frame composed after the call: it shows everything changed before
+  it.
 - Turns on the CPU. Both threads ask the kernel for a short time slice
   (`core.study.wakeup`), so that they run soon after their bytes arrive or
   their write returns even while other processes (other participants'
@@ -65,7 +70,7 @@ returned; with the default, a frame being drawn on the event loop could keep the
 late, by up to 5 ms."""
 
 Stamped = Callable[[float], None]
-"""Called on the event loop with the `EVENT_CLOCK` time a write was flushed to the terminal."""
+"""Called on the event loop with the `EVENT_CLOCK` time the write carrying something to the terminal began."""
 
 
 def key_stamp(message: Message) -> float:
@@ -94,7 +99,7 @@ def after_next_frame(app: App[Any], callback: Stamped) -> bool:
 
 
 def ring_bell(app: App[Any], callback: Stamped | None = None, with_next_frame: bool = False) -> bool:
-    """Ring the terminal bell now (or right after the next frame); call back with the time the BEL was flushed.
+    """Ring the terminal bell now (or right after the next frame); call back with the time the BEL was written.
 
     `with_next_frame`: the BEL follows the next frame the app writes, for a
     bell whose cause is not on the screen yet (the frame is the screen's first).
@@ -110,12 +115,13 @@ def ring_bell(app: App[Any], callback: Stamped | None = None, with_next_frame: b
 
 
 class _Mark:
-    """A point in the output: flush everything before it, then stamp and call back."""
+    """A point in the output: stamp, write `text` (a BEL) and flush everything before it, then call back."""
 
-    __slots__ = ("callbacks",)
+    __slots__ = ("callbacks", "text")
 
-    def __init__(self, callbacks: list[Stamped]) -> None:
+    def __init__(self, callbacks: list[Stamped], text: str = "") -> None:
         self.callbacks = callbacks
+        self.text = text
 
 
 class StampedWriter(threading.Thread):
@@ -136,8 +142,9 @@ class StampedWriter(threading.Thread):
     def write(self, text: str) -> None:
         self._queue.put(text)
 
-    def mark(self, callbacks: list[Stamped]) -> None:
-        self._queue.put(_Mark(callbacks))
+    def mark(self, callbacks: list[Stamped], text: str = "") -> None:
+        """Stamp here in the output (`text` is written with the mark, so that no flush comes between them)."""
+        self._queue.put(_Mark(callbacks, text))
 
     def run(self) -> None:
         self.short_slice = ask_slice()
@@ -147,8 +154,15 @@ class StampedWriter(threading.Thread):
             if item is None:
                 break
             if isinstance(item, _Mark):
+                # Stamped as the write that carries it starts (see the module's docstring).
+                t = self._clock()
+                if item.text and not self.broken:
+                    try:
+                        self._file.write(item.text)
+                    except (OSError, ValueError):
+                        self.broken = True
                 if self._flush():
-                    self._report(item.callbacks, self._clock())
+                    self._report(item.callbacks, t)
                 continue
             if not self.broken:
                 try:
@@ -220,8 +234,7 @@ class StampingDriver(LinuxDriver):
             self._stamped.mark(waiters)
         if self._bells_after_frame:
             bells, self._bells_after_frame = self._bells_after_frame, []
-            self._stamped.write(BEL * len(bells))
-            self._stamped.mark([callback for callback in bells if callback is not None])
+            self._stamped.mark([callback for callback in bells if callback is not None], BEL * len(bells))
 
     def after_next_frame(self, callback: Stamped) -> None:
         """Call back once the next frame (composed after this call) is written and flushed."""
@@ -232,9 +245,10 @@ class StampingDriver(LinuxDriver):
         if with_next_frame and self._stamped is not None:
             self._bells_after_frame.append(callback)
             return
-        self.write(BEL)
-        if self._stamped is not None:
-            self._stamped.mark([callback] if callback is not None else [])
+        if self._stamped is None:
+            self.write(BEL)
+        else:
+            self._stamped.mark([callback] if callback is not None else [], BEL)
 
     def close(self) -> None:
         super().close()

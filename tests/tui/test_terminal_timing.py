@@ -28,9 +28,12 @@ class Recording(io.StringIO):
         self.flushed.append(self.getvalue())
 
 
-def test_a_mark_is_reported_after_everything_before_it_was_written_and_flushed():
+def test_a_mark_is_stamped_as_its_write_starts_and_reported_once_everything_before_it_was_flushed():
+    # The stamp is taken just before the write that carries the mark's text (a BEL): a stamp after the write
+    # would also count the wait for the interpreter lock, which the drawing thread may hold.
     out = Recording()
     reports: list[tuple[list, float, str]] = []
+    seen_at_stamp: list[str] = []
     done = threading.Event()
 
     def report(callbacks, t):
@@ -39,18 +42,23 @@ def test_a_mark_is_reported_after_everything_before_it_was_written_and_flushed()
             done.set()
 
     ticks = iter(range(100, 200))
-    writer = StampedWriter(out, report, clock=lambda: float(next(ticks)))
+
+    def clock() -> float:
+        seen_at_stamp.append(out.getvalue())
+        return float(next(ticks))
+
+    writer = StampedWriter(out, report, clock=clock)
     writer.start()
     writer.write("frame one")
     writer.mark(["a"])
-    writer.write("\x07")
-    writer.mark(["b", "c"])
+    writer.mark(["b", "c"], "\x07")
     writer.write("after")
     assert done.wait(5)
     writer.stop()
     assert [r[0] for r in reports] == [["a"], ["b", "c"]]
-    assert reports[0][2] == "frame one" and reports[1][2] == "frame one\x07"
-    assert "frame one" in out.flushed[0]  # flushed before the stamp was taken
+    assert reports[0][2] == "frame one" and reports[1][2] == "frame one\x07"  # reported once flushed
+    assert seen_at_stamp == ["frame one", "frame one"]  # the bell's stamp: before its BEL was written
+    assert "frame one\x07" in out.flushed  # the BEL was flushed with its mark, before "after" was written
     assert reports[0][1] < reports[1][1]
     assert out.getvalue() == "frame one\x07after"
 

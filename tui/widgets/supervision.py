@@ -275,9 +275,17 @@ class SupervisionView(StillLines, Widget, can_focus=True):
     def _apply_plan(self, p: Plan) -> None:
         before = self.heading_keys
         self.layout_plan = p
-        for name in ("row", "left", "top"):
-            self.set_class(p.arrangement == name, f"-{name}")
-        self.set_class(p.padding == 0, "-tight")
+        # The classes set together, the view restyled once: each class changed on its own restyles every
+        # widget of the view.
+        wanted = {f"-{name}": p.arrangement == name for name in ("row", "left", "top")}
+        wanted["-tight"] = p.padding == 0
+        changed = False
+        for name, add in wanted.items():
+            if self.has_class(name) != add:
+                self.set_class(add, name, update=False)
+                changed = True
+        if changed:
+            self.update_node_styles()
         self.grid.configure(p.grid_scale, p.window)
         heat = self.heatmap
         if heat is not None:
