@@ -157,7 +157,7 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
         theme: str | None = None,
         hold_collector: bool | None = None,
     ) -> None:
-        # The driver stamps frames and bells as they are flushed to the terminal (tui.terminal_timing).
+        # The driver stamps frames and bells as they go out to the terminal (tui.terminal_timing).
         super().__init__(driver_class=terminal_timing.StampingDriver if sys.platform != "win32" else None)
         self.setup_themes(theme)
         self.config = config
@@ -558,8 +558,8 @@ class StudyApp(SignalExit, ThemedApp, App[int]):
 
         The first bell is written at once, ahead of the frame showing the
         alarm, or (`with_next_frame`: the screen that shows it has not been
-        drawn yet) right after that frame; `on_bell` gets the moment it was
-        flushed to the terminal (`tui.terminal_timing`; never called headless).
+        drawn yet) right after that frame; `on_bell` gets the moment its write
+        to the terminal began (`tui.terminal_timing`; never called headless).
         """
         self.alarms_rung += 1
         self.bells_rung += int(beeps)

@@ -258,8 +258,8 @@ EVENT_FIELDS: tuple[Column, ...] = (
     _field("t_shown", "number", "robot_action, alarm and the events of a robot step: when the first frame "
            "drawn after the event was written to the terminal (empty headless, when the step changed nothing "
            "on screen, and in older logs).", "s"),
-    _field("t_bell", "number", "alarm: when its first terminal bell (BEL) was written and flushed to the "
-           "terminal (empty headless, with 0 beeps, and in older logs).", "s"),
+    _field("t_bell", "number", "alarm: when its first terminal bell (BEL) went out to the terminal, stamped "
+           "as the write carrying it began (empty headless, with 0 beeps, and in older logs).", "s"),
     _field("latency_s", "number", "human_action: seconds from the alarm it answered to the key's stamp (only "
            "on an answer), counted from the alarm's first bell when `latency_from` is bell.", "s"),
     _field("latency_from", "category", "human_action: what `latency_s` counts from: bell (the alarm's `t_bell`) "

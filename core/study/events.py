@@ -39,10 +39,11 @@ T = Field("t", Num(0, MAX_EVENT_S, unit="seconds"), "Seconds into the round: whe
 T_DUE = Field("t_due", SECONDS, "A scheduled event (robot step, reminder, trap release, card turned back, round "
               "end): when it was due.", optional=True)
 EVENT_TIMES = (
-    Field("t_shown", SECONDS, "When the first frame drawn after the event was written and flushed to the terminal "
-          "(robot events; absent headless and when nothing on screen changed).", optional=True),
-    Field("t_bell", SECONDS, "alarm: when its first bell (BEL) was written and flushed to the terminal "
-          "(absent headless and with no beeps).", optional=True),
+    Field("t_shown", SECONDS, "When the first frame drawn after the event went out to the terminal, stamped as "
+          "the write that ends it began (robot events; absent headless and when nothing on screen changed).",
+          optional=True),
+    Field("t_bell", SECONDS, "alarm: when its first bell (BEL) went out to the terminal, stamped as the write "
+          "carrying it began (absent headless and with no beeps).", optional=True),
 )
 """The times a round learns only after the event: when the terminal got what showed it (added to the event
 afterwards, from the journal's event_times lines)."""

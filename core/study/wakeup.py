@@ -1,7 +1,7 @@
 """Ask the kernel to run a waiting thread soon after what it waits for arrives.
 
 The threads that stamp a study's events (the terminal's input thread when a
-key's bytes come in, the output thread when a bell has been flushed) spend
+key's bytes come in, the output thread when a bell goes out) spend
 almost all their time asleep. When one wakes while another process holds the
 core, Linux's scheduler (EEVDF, since 6.6) runs it at once only if its time
 slice is shorter than the running task's; with the default slice (0.7 ms

@@ -10,7 +10,7 @@ such event with `t` (when processed) and `t_due` (when scheduled).
 
 Keys are stamped when their bytes arrived (`tui.terminal_timing`) and the
 robot's reactions on screen and the alarm's bell with the moment the frame
-or the BEL was flushed to the terminal (`t_shown`, `t_bell`); the stamps
+or the BEL went out to the terminal (`t_shown`, `t_bell`); the stamps
 are journaled as `event_times` entries as they come in. The round's t = 0
 is anchored to the monotonic and the wall clock (`clock` in round_start).
 
