@@ -9,8 +9,8 @@ study settings (studies/paper.yaml) and a policy trained once beforehand;
 one alarm rings one bell here (`study.alarm_beeps=1`), so each BEL on a terminal
 is one alarm's ring. This harness is every participant, each in a process of
 its own: it reads what each app writes (stamping every read on
-CLOCK_MONOTONIC) and types into it (stamping every write). Half the sessions play the robot-initiated round
-(they answer each bell with an arrow key after a seeded reaction time of
+CLOCK_MONOTONIC) and types into it (stamping every write). Half the sessions
+play the robot-initiated round (they answer each bell with an arrow key after a seeded reaction time of
 0.25-0.6 s), half the human-initiated one (Space, three to five arrow keys
 0.3-0.6 s apart, Space, a pause); nobody types in a round's last half second. The sessions go through the start screen,
 the instructions and the practice on their own and start their rounds
