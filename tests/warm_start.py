@@ -6,7 +6,7 @@ same with bytecode (in the suite's shared cache, `make test`). On a fresh clone 
 and each of them, and every command a test runs for real before the caches exist, compiles the same kernels and
 modules again: about 90 s of CPU on top of the suite's own, measured on a 2-core machine. Run once in pytest's
 controlling process before the test processes start (conftest.py), this costs about 13 s of CPU on a fresh clone
-and 3.5 s once the caches exist.
+and 3.5 s once the caches exist (the imports below add about 5 s on a fresh clone).
 
 The test processes also import every test module when they collect the tests: from a fresh clone, 15 s of CPU
 each (compiling what they import) instead of 5 s. `import_what_the_tests_import` imports those modules' own

@@ -156,22 +156,21 @@ class StampedWriter(threading.Thread):
             if isinstance(item, _Mark):
                 # Stamped as the write that carries it starts (see the module's docstring).
                 t = self._clock()
-                if item.text and not self.broken:
-                    try:
-                        self._file.write(item.text)
-                    except (OSError, ValueError):
-                        self.broken = True
+                self._write(item.text)
                 if self._flush():
                     self._report(item.callbacks, t)
                 continue
-            if not self.broken:
-                try:
-                    self._file.write(item)
-                except (OSError, ValueError):
-                    self.broken = True
+            self._write(item)
             if empty():
                 self._flush()
         self._flush()
+
+    def _write(self, text: str) -> None:
+        if text and not self.broken:
+            try:
+                self._file.write(text)
+            except (OSError, ValueError):
+                self.broken = True
 
     def _flush(self) -> bool:
         if self.broken:
